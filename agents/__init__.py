@@ -1,0 +1,1 @@
+"""Agent process shells (one UGV per OS process)."""

@@ -1,0 +1,1 @@
+"""Bundled scenario files, maps and experiment sweeps (installed as package data)."""

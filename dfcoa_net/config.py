@@ -1,0 +1,339 @@
+"""Every configuration model of dfcoa-net, and the one loader that validates scenario files.
+
+All models forbid unknown fields (``extra="forbid"``) and are frozen, so a typo in a scenario file
+is an error naming the file, the field and the reason, never a silently ignored setting. Paper
+values (Tables 2-4, Algorithm 3) are the defaults where the paper gives one; anything else is a
+documented engineering choice. Behaviour comes from these objects only: no module-level tunables.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Prob = Annotated[float, Field(ge=0, le=1)]
+
+
+class ConfigError(ValueError):
+    """A bad configuration: ``str(err)`` reads ``FILE: FIELD: REASON`` (one line per problem)."""
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --------------------------------------------------------------------------- world and robot
+class MapConfig(Strict):
+    """Where the occupancy grid comes from. Paths are relative to the scenario file."""
+
+    source: Literal["shapes", "ros", "movingai"] = "shapes"
+    path: str | None = None
+    width_m: PosFloat = 35.0
+    height_m: PosFloat = 35.0
+    resolution_m: PosFloat = 0.1
+    cell_m: PosFloat = 1.0  # MovingAI cell size in metres
+    border_m: NonNegFloat = 0.2  # walls drawn inside the map edge (shapes only)
+    rects: list[tuple[Finite, Finite, Finite, Finite]] = []  # x0, y0, x1, y1
+    circles: list[tuple[Finite, Finite, PosFloat]] = []  # cx, cy, r
+    polygons: list[list[tuple[Finite, Finite]]] = []
+
+    @model_validator(mode="after")
+    def _needs_path(self) -> MapConfig:
+        if self.source != "shapes" and not self.path:
+            raise ValueError(f"source '{self.source}' needs 'path'")
+        return self
+
+
+class RobotConfig(Strict):
+    """Differential-drive body (paper Eq. 1-2). ``track_width_m`` is b, not the offset d."""
+
+    body_radius_m: PosFloat = 0.25
+    wheel_radius_m: PosFloat = 0.05
+    track_width_m: PosFloat = 0.35
+    max_wheel_speed_radps: PosFloat = 30.0  # 1.5 m/s at r = 0.05 (paper Fig. 17 peak)
+
+
+class LidarConfig(Strict):
+    num_beams: Annotated[int, Field(ge=8, le=4096)] = 360
+    fov_rad: Annotated[float, Field(gt=0, le=2 * math.pi)] = 2 * math.pi
+    range_min_m: NonNegFloat = 0.12
+    range_max_m: PosFloat = 10.0
+    noise_std_m: NonNegFloat = 0.01
+    dropout_prob: Prob = 0.0
+
+    @model_validator(mode="after")
+    def _ranges(self) -> LidarConfig:
+        if self.range_min_m >= self.range_max_m:
+            raise ValueError("range_min_m must be below range_max_m")
+        return self
+
+
+class OdometryConfig(Strict):
+    """Encoder noise per wheel increment: std = frac * |dphi| + abs (rad)."""
+
+    wheel_noise_frac: NonNegFloat = 0.02
+    wheel_noise_abs_rad: NonNegFloat = 0.0005
+
+
+class DisturbanceConfig(Strict):
+    """Exogenous twist added to a UGV's commanded motion over [t_start_s, t_end_s)."""
+
+    agent: Annotated[int, Field(ge=1)]
+    t_start_s: NonNegFloat = 0.0
+    t_end_s: PosFloat = 18.0
+    v_mps: Finite = 0.0
+    w_radps: Finite = 0.0
+    kind: Literal["constant", "sine"] = "constant"
+    period_s: PosFloat = 6.0
+
+    @model_validator(mode="after")
+    def _window(self) -> DisturbanceConfig:
+        if self.t_end_s <= self.t_start_s:
+            raise ValueError("t_end_s must be after t_start_s")
+        return self
+
+
+# --------------------------------------------------------------------------- leader and planning
+class PlannerConfig(Strict):
+    """Improved A* (paper Eq. 12-13; DESIGN.md section 5).
+
+    f = g + h * (1 - (alpha/c2) * (R - r)/R) + o, o = (beta/c1) * sum_k 1/max(dist_k, eps).
+    ``alpha`` is signed: a negative value raises the heuristic weight above 1 (fewer expansions).
+    """
+
+    method: Literal["classic", "improved"] = "improved"
+    alpha: Finite = -1.0
+    c2: PosFloat = 1.0
+    beta: NonNegFloat = 1.0
+    c1: PosFloat = 1.0
+    influence_radius_m: NonNegFloat = 2.0
+    eps_m: PosFloat = 0.1
+    penalty_in_g: bool = False
+    los_early_exit: bool = True
+    shorten: bool = True
+
+
+class LeaderConfig(Strict):
+    desired_speed_mps: PosFloat = 0.3
+    lookahead_m: PosFloat = 0.9
+    max_angular_speed_radps: PosFloat = 1.5
+    goal_radius_m: PosFloat = 0.5
+    plan_inflation_m: NonNegFloat = 1.2
+    plan_resolution_m: PosFloat = 0.25
+    planner: PlannerConfig = PlannerConfig()
+
+
+# --------------------------------------------------------------------------- agent
+class FormationConfig(Strict):
+    """Slot layout in the VL frame (paper Eq. 3-5). ``rectangle`` is the paper's shape."""
+
+    shape: Literal["rectangle", "line", "column", "wedge", "diamond", "circle", "grid"] = "rectangle"
+    n_agents: Annotated[int, Field(ge=1, le=256)] = 4
+    width_m: PosFloat = 2.0  # lateral extent of the rectangle (w)
+    length_m: PosFloat = 2.0  # longitudinal extent of the rectangle (l)
+    spacing_m: PosFloat = 1.5  # neighbour spacing for the other shapes
+
+
+class ControllerConfig(Strict):
+    """Corrected formation law (DESIGN.md section 6; paper Eq. 15-28, Table 3-4)."""
+
+    k1: PosFloat = 2.8
+    k2: PosFloat = 0.7
+    tracking_offset_m: PosFloat = 0.98  # the paper's d in Eq. (15)
+    max_speed_mps: PosFloat = 0.6
+    max_angular_speed_radps: PosFloat = 1.5
+    allow_reverse: bool = False
+
+
+_VFH_PROFILES: dict[str, dict[str, Any]] = {
+    # Paper Table 2, read literally: 25 angular sectors, thresholds [5, 20], d_safe 8.5 m,
+    # repulsive gain 3.5, distance limit 3.5 m. Cost weights are not in the paper (MATLAB's
+    # controllerVFH defaults: target 5, current 2).
+    "paper": dict(num_sectors=25, threshold_low=5.0, threshold_high=20.0, d_safe_m=8.5,
+                  repulsive_gain=3.5, distance_limit_m=3.5, alpha=1.0, beta=5.0, gamma=2.0),
+    # Tuned here (say so in every report): finer sectors and a neighbour safety distance that
+    # matches the formation spacing, so repulsion acts on close neighbours only.
+    "tuned": dict(num_sectors=72, threshold_low=3.0, threshold_high=8.0, d_safe_m=1.6,
+                  repulsive_gain=3.5, distance_limit_m=2.5, alpha=0.2, beta=5.0, gamma=1.0),
+}
+
+
+class VfhConfig(Strict):
+    """Improved VFH* with repulsion (Algorithm 1) and the safety filter around it."""
+
+    profile: Literal["paper", "tuned"] = "paper"
+    num_sectors: Annotated[int, Field(ge=4, le=720)]
+    threshold_low: NonNegFloat
+    threshold_high: NonNegFloat
+    d_safe_m: NonNegFloat
+    repulsive_gain: NonNegFloat
+    distance_limit_m: PosFloat
+    alpha: NonNegFloat
+    beta: NonNegFloat
+    gamma: NonNegFloat
+    avoid_distance_m: PosFloat = 0.9  # forward clearance that engages avoidance
+    clear_distance_m: PosFloat = 1.2  # clearance that releases it (hysteresis)
+    stop_distance_m: PosFloat = 0.35  # never drive forward into anything closer
+    corridor_half_width_m: PosFloat = 0.35  # half width swept ahead when checking clearance
+    # neighbour detection from the scan (no communication)
+    unexplained_m: PosFloat = 0.25
+    cluster_gap_m: PosFloat = 0.3
+    robot_cluster_max_m: PosFloat = 0.8
+
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_profile(cls, data: Any) -> Any:
+        data = dict(data or {})
+        base = _VFH_PROFILES.get(data.get("profile", "paper"), {})
+        return {**base, **data}
+
+    @model_validator(mode="after")
+    def _thresholds(self) -> VfhConfig:
+        if self.threshold_low > self.threshold_high:
+            raise ValueError("threshold_low must not exceed threshold_high")
+        if self.clear_distance_m < self.avoid_distance_m:
+            raise ValueError("clear_distance_m must be >= avoid_distance_m (hysteresis)")
+        return self
+
+
+class MclConfig(Strict):
+    """Monte Carlo localisation (paper Algorithm 3; values from it)."""
+
+    particle_min: Annotated[int, Field(ge=1)] = 50
+    particle_max: Annotated[int, Field(ge=1)] = 5000
+    initial_particles: Annotated[int, Field(ge=1)] = 500
+    resampling_interval: Annotated[int, Field(ge=1)] = 1
+    initial_cov_diag: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = (0.05, 0.05, 0.05)
+    num_beams: Annotated[int, Field(ge=1)] = 120
+    measurement_noise_m: PosFloat = 0.25
+    max_likelihood_distance_m: PosFloat = 3.5
+    z_hit: Prob = 0.97
+    z_rand: Prob = 0.03
+    motion_noise: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = (0.25, 0.25, 0.2, 0.2)
+    update_thresholds: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = (0.01, 0.01, 0.1)
+    kld_epsilon: PosFloat = 0.05
+    kld_z: Annotated[float, Field(gt=0, lt=1)] = 0.99
+    kld_bin_m: PosFloat = 0.2
+    kld_bin_rad: PosFloat = math.radians(10)
+    sensor_range_max_m: PosFloat = 10.0
+
+    @model_validator(mode="after")
+    def _limits(self) -> MclConfig:
+        if self.particle_min > self.particle_max:
+            raise ValueError("particle_min must not exceed particle_max")
+        if not self.particle_min <= self.initial_particles <= self.particle_max:
+            raise ValueError("initial_particles must lie within [particle_min, particle_max]")
+        return self
+
+
+class TimeoutConfig(Strict):
+    cmd_timeout_s: PosFloat = 0.5
+    vl_timeout_s: PosFloat = 0.5
+    sensor_timeout_s: PosFloat = 0.5
+
+
+# --------------------------------------------------------------------------- faults and metrics
+class FaultConfig(Strict):
+    """One scheduled fault (DESIGN.md section 8); executed by the supervisor (issue 4)."""
+
+    kind: Literal["kill", "freeze", "restart", "delay", "partition", "disturb"]
+    target: Annotated[str, Field(pattern=r"^(agent[0-9]+|leader|world|recorder)$")]
+    at_s: NonNegFloat
+    duration_s: NonNegFloat | None = None
+    until_s: NonNegFloat | None = None
+    delay_ms: NonNegFloat = 0.0
+    jitter_ms: NonNegFloat = 0.0
+
+
+class MetricsConfig(Strict):
+    """Thresholds and weights of DESIGN.md section 7."""
+
+    tau_c_m: PosFloat = 0.5
+    tau_s_m: PosFloat = 0.5
+    fste_window_s: PosFloat = 2.0
+    risk_lambda1: NonNegFloat = 1.0
+    risk_lambda2: NonNegFloat = 1.0
+    risk_d_crit_m: PosFloat = 0.5
+    risk_sensing_range_m: PosFloat = 3.5
+
+
+# --------------------------------------------------------------------------- scenario
+class Scenario(Strict):
+    name: str
+    description: str = ""
+    notes: str = ""
+    dt_s: PosFloat = 0.1
+    duration_s: PosFloat = 90.0
+    seed: Annotated[int, Field(ge=0)] = 1
+    start: tuple[Finite, Finite]
+    start_heading_rad: Finite | None = None  # None: along the first leg of the plan
+    goal: tuple[Finite, Finite]
+    map: MapConfig = MapConfig()
+    formation: FormationConfig = FormationConfig()
+    robot: RobotConfig = RobotConfig()
+    lidar: LidarConfig = LidarConfig()
+    odometry: OdometryConfig = OdometryConfig()
+    leader: LeaderConfig = LeaderConfig()
+    controller: ControllerConfig = ControllerConfig()
+    vfh: VfhConfig = VfhConfig()
+    mcl: MclConfig = MclConfig()
+    timeouts: TimeoutConfig = TimeoutConfig()
+    metrics: MetricsConfig = MetricsConfig()
+    disturbances: list[DisturbanceConfig] = []
+    faults: list[FaultConfig] = []
+
+    @property
+    def n_ticks(self) -> int:
+        return int(round(self.duration_s / self.dt_s))
+
+    def with_overrides(self, **changes: Any) -> Scenario:
+        """A validated copy with dotted-path overrides, e.g. ``{"formation.n_agents": 8}``."""
+        data = self.model_dump()
+        for dotted, value in changes.items():
+            node = data
+            *parents, leaf = dotted.split(".")
+            for p in parents:
+                node = node[p]
+            node[leaf] = value
+        return Scenario.model_validate(data)
+
+
+def format_validation_error(source: str, err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
+        lines.append(f"{source}: {loc}: {e['msg']}")
+    return "\n".join(lines)
+
+
+def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
+    """Read and validate a scenario TOML; returns the model and the file's directory.
+
+    Raises ``ConfigError`` naming the file, the field and the reason.
+    """
+    p = Path(path)
+    try:
+        raw = tomllib.loads(p.read_text())
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{p}: file not found") from exc
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read ({exc.strerror})") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML ({exc})") from exc
+    raw.setdefault("name", p.stem)
+    try:
+        sc = Scenario.model_validate(raw)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(str(p), exc)) from exc
+    for i, d in enumerate(sc.disturbances):
+        if d.agent > sc.formation.n_agents:
+            raise ConfigError(f"{p}: disturbances.{i}.agent: no agent {d.agent} "
+                              f"(formation.n_agents = {sc.formation.n_agents})")
+    return sc, p.parent.resolve()

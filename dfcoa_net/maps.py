@@ -1,0 +1,267 @@
+"""Occupancy grids: the one map type every core shares, and its three sources.
+
+Owns ``OccupancyGrid`` (a boolean grid with resolution and origin, world<->cell conversion,
+inflation and distance fields) and the loaders for MovingAI ``.map`` files, ROS map_server
+PGM+YAML pairs and the rectangles/circles/polygons of a scenario file.
+
+Array convention (checked at the edges): ``blocked[row, col]``; row 0 is the *bottom* of the map
+(smallest y), so the map frame is x right, y up, origin at the lower-left (REP-103). Cell
+(col, row) covers ``[ox + col*res, ox + (col+1)*res) x [oy + row*res, oy + (row+1)*res)``.
+MovingAI files put row 0 at the top; ``load_movingai_blocked`` returns the raw file orientation
+for the planning benchmarks (``.scen`` cells are in that orientation) and
+``OccupancyGrid.from_movingai`` flips it into the map frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+
+class MapError(ValueError):
+    """A map file that cannot be read; the message names the file and the reason."""
+
+
+@dataclass(frozen=True, eq=False)
+class OccupancyGrid:
+    blocked: np.ndarray
+    resolution_m: float
+    origin_xy: tuple[float, float] = (0.0, 0.0)
+    source: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        b = np.asarray(self.blocked)
+        if b.ndim != 2 or b.size == 0:
+            raise MapError(f"{self.source or 'grid'}: blocked must be a non-empty 2-D array")
+        if not (self.resolution_m > 0 and np.isfinite(self.resolution_m)):
+            raise MapError(f"{self.source or 'grid'}: resolution_m must be > 0")
+        b = np.ascontiguousarray(b, dtype=bool)
+        b.setflags(write=False)
+        object.__setattr__(self, "blocked", b)
+        object.__setattr__(self, "origin_xy", (float(self.origin_xy[0]), float(self.origin_xy[1])))
+
+    # ----------------------------------------------------------------- geometry
+    @property
+    def rows(self) -> int:
+        return int(self.blocked.shape[0])
+
+    @property
+    def cols(self) -> int:
+        return int(self.blocked.shape[1])
+
+    @property
+    def width_m(self) -> float:
+        return self.cols * self.resolution_m
+
+    @property
+    def height_m(self) -> float:
+        return self.rows * self.resolution_m
+
+    def world_to_cell(self, xy: np.ndarray) -> np.ndarray:
+        """(..., 2) world points -> (..., 2) integer (col, row); may be out of bounds."""
+        xy = np.asarray(xy, dtype=float)
+        o = np.asarray(self.origin_xy)
+        return np.floor((xy - o) / self.resolution_m).astype(np.int64)
+
+    def cell_to_world(self, cr: np.ndarray) -> np.ndarray:
+        """(..., 2) (col, row) cells -> (..., 2) world coordinates of the cell centres."""
+        cr = np.asarray(cr, dtype=float)
+        return np.asarray(self.origin_xy) + (cr + 0.5) * self.resolution_m
+
+    def in_bounds(self, cr: np.ndarray) -> np.ndarray:
+        cr = np.asarray(cr)
+        return (cr[..., 0] >= 0) & (cr[..., 0] < self.cols) & (cr[..., 1] >= 0) & (
+            cr[..., 1] < self.rows
+        )
+
+    def is_blocked_world(self, xy: np.ndarray) -> np.ndarray:
+        """Occupancy at world points; anything outside the map counts as blocked."""
+        cr = self.world_to_cell(xy)
+        inside = self.in_bounds(cr)
+        out = np.ones(cr.shape[:-1], dtype=bool)
+        out[inside] = self.blocked[cr[inside][..., 1], cr[inside][..., 0]]
+        return out
+
+    # ------------------------------------------------------------ derived fields
+    @cached_property
+    def distance_m(self) -> np.ndarray:
+        """Per cell: distance (m) from the cell centre to the nearest blocked cell centre.
+
+        The map border counts as blocked (the grid is padded by one blocked cell), so the field
+        is finite everywhere. Blocked cells hold 0.
+        """
+        padded = np.pad(~self.blocked, 1, constant_values=False)
+        d = ndimage.distance_transform_edt(padded)[1:-1, 1:-1] * self.resolution_m
+        d.setflags(write=False)
+        return d
+
+    def distance_at(self, xy: np.ndarray) -> np.ndarray:
+        """Nearest-cell lookup of ``distance_m`` at world points (0 outside the map)."""
+        cr = self.world_to_cell(xy)
+        inside = self.in_bounds(cr)
+        out = np.zeros(cr.shape[:-1], dtype=float)
+        sel = cr[inside]
+        out[inside] = self.distance_m[sel[..., 1], sel[..., 0]]
+        return out
+
+    def inflate(self, radius_m: float) -> OccupancyGrid:
+        """Every cell whose centre lies within ``radius_m`` of a blocked cell centre is blocked."""
+        if radius_m <= 0:
+            return self
+        free_d = ndimage.distance_transform_edt(~self.blocked) * self.resolution_m
+        return OccupancyGrid(free_d <= radius_m + 1e-9, self.resolution_m, self.origin_xy,
+                             source=f"{self.source}+inflate({radius_m})")
+
+    @cached_property
+    def components(self) -> tuple[np.ndarray, int]:
+        """8-connected obstacle components: (label array, count); label 0 is free space."""
+        labels, n = ndimage.label(self.blocked, structure=np.ones((3, 3), dtype=int))
+        return labels, int(n)
+
+    # ------------------------------------------------------------------ loaders
+    @classmethod
+    def from_movingai(cls, path: str | Path, cell_m: float = 1.0) -> OccupancyGrid:
+        raw = load_movingai_blocked(path)
+        return cls(raw[::-1].copy(), cell_m, (0.0, 0.0), source=str(path))
+
+    @classmethod
+    def from_ros_yaml(cls, path: str | Path) -> OccupancyGrid:
+        return load_ros_map(path)
+
+    @classmethod
+    def from_shapes(
+        cls,
+        width_m: float,
+        height_m: float,
+        resolution_m: float,
+        rects: list[tuple[float, float, float, float]] = (),
+        circles: list[tuple[float, float, float]] = (),
+        polygons: list[list[tuple[float, float]]] = (),
+        border_m: float = 0.0,
+        source: str = "shapes",
+    ) -> OccupancyGrid:
+        """Rasterise shapes: a cell is blocked when its centre lies inside any shape."""
+        cols = int(round(width_m / resolution_m))
+        rows = int(round(height_m / resolution_m))
+        if cols <= 0 or rows <= 0:
+            raise MapError(f"{source}: map size must be positive")
+        xs = (np.arange(cols) + 0.5) * resolution_m
+        ys = (np.arange(rows) + 0.5) * resolution_m
+        X, Y = np.meshgrid(xs, ys)  # [row, col]
+        b = np.zeros((rows, cols), dtype=bool)
+        for x0, y0, x1, y1 in rects:
+            b |= (X >= min(x0, x1)) & (X <= max(x0, x1)) & (Y >= min(y0, y1)) & (Y <= max(y0, y1))
+        for cx, cy, r in circles:
+            b |= (X - cx) ** 2 + (Y - cy) ** 2 <= r * r
+        for poly in polygons:
+            b |= _points_in_polygon(X, Y, np.asarray(poly, dtype=float))
+        if border_m > 0:
+            b |= (X < border_m) | (X > width_m - border_m) | (Y < border_m) | (Y > height_m - border_m)
+        return cls(b, resolution_m, (0.0, 0.0), source=source)
+
+
+def _points_in_polygon(X: np.ndarray, Y: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Even-odd rule, vectorised over the grid, one pass per polygon edge."""
+    inside = np.zeros(X.shape, dtype=bool)
+    n = len(poly)
+    for i in range(n):
+        (xa, ya), (xb, yb) = poly[i], poly[(i + 1) % n]
+        crosses = (ya > Y) != (yb > Y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xint = xa + (Y - ya) * (xb - xa) / (yb - ya)
+        inside ^= crosses & (X < xint)
+    return inside
+
+
+def load_movingai_blocked(path: str | Path) -> np.ndarray:
+    """Raw MovingAI grid, file orientation: ``blocked[y, x]`` with row 0 the file's top line."""
+    p = Path(path)
+    try:
+        lines = p.read_text().splitlines()
+    except OSError as exc:
+        raise MapError(f"{p}: cannot read ({exc.strerror})") from exc
+    header: dict[str, str] = {}
+    i = 0
+    while i < len(lines) and lines[i].strip() != "map":
+        parts = lines[i].split()
+        if len(parts) == 2:
+            header[parts[0]] = parts[1]
+        i += 1
+    try:
+        h, w = int(header["height"]), int(header["width"])
+    except (KeyError, ValueError) as exc:
+        raise MapError(f"{p}: MovingAI header needs 'height' and 'width'") from exc
+    grid = lines[i + 1 : i + 1 + h]
+    if len(grid) != h or any(len(r) < w for r in grid):
+        raise MapError(f"{p}: expected {h} rows of {w} characters after 'map'")
+    chars = np.array([list(r[:w]) for r in grid])
+    return ~np.isin(chars, [".", "G", "S"])
+
+
+def load_movingai_scen(path: str | Path) -> list[dict]:
+    """Rows of a ``.scen`` file: map, width, height, start (x, y), goal (x, y), optimal length."""
+    p = Path(path)
+    rows = []
+    for line in p.read_text().splitlines()[1:]:
+        f = line.split("\t")
+        if len(f) < 9:
+            continue
+        rows.append({
+            "bucket": int(f[0]), "map": f[1], "width": int(f[2]), "height": int(f[3]),
+            "start": (int(f[4]), int(f[5])), "goal": (int(f[6]), int(f[7])),
+            "optimal_length": float(f[8]),
+        })
+    return rows
+
+
+def _read_pgm(path: Path) -> np.ndarray:
+    data = path.read_bytes()
+    tokens: list[bytes] = []
+    pos = 0
+    while len(tokens) < 4:  # magic, width, height, maxval; '#' comments allowed between
+        while pos < len(data) and data[pos : pos + 1].isspace():
+            pos += 1
+        if data[pos : pos + 1] == b"#":
+            pos = data.index(b"\n", pos) + 1
+            continue
+        start = pos
+        while pos < len(data) and not data[pos : pos + 1].isspace():
+            pos += 1
+        tokens.append(data[start:pos])
+    pos += 1  # the single whitespace byte after maxval
+    magic, w, h, maxval = tokens[0], int(tokens[1]), int(tokens[2]), int(tokens[3])
+    if magic == b"P5":
+        dtype = np.uint8 if maxval < 256 else ">u2"
+        img = np.frombuffer(data, dtype=dtype, count=w * h, offset=pos).reshape(h, w)
+    elif magic == b"P2":
+        img = np.array(data[pos:].split()[: w * h], dtype=int).reshape(h, w)
+    else:
+        raise MapError(f"{path}: not a PGM (magic {magic!r})")
+    return img.astype(float) / maxval * 255.0
+
+
+def load_ros_map(path: str | Path) -> OccupancyGrid:
+    """ROS map_server YAML + image. Unknown cells (between the thresholds) count as blocked."""
+    import yaml  # map_server's metadata is YAML; PyYAML is only needed for this loader
+
+    p = Path(path)
+    try:
+        meta = yaml.safe_load(p.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise MapError(f"{p}: cannot read map YAML ({exc})") from exc
+    for key in ("image", "resolution", "origin"):
+        if key not in meta:
+            raise MapError(f"{p}: field '{key}' is missing")
+    img_path = (p.parent / meta["image"]).resolve()
+    try:
+        img = _read_pgm(img_path)
+    except OSError as exc:
+        raise MapError(f"{img_path}: cannot read image ({exc.strerror})") from exc
+    occ = img / 255.0 if int(meta.get("negate", 0)) else (255.0 - img) / 255.0
+    free = occ < float(meta.get("free_thresh", 0.196))
+    return OccupancyGrid(~free[::-1].copy(), float(meta["resolution"]),
+                         (float(meta["origin"][0]), float(meta["origin"][1])), source=str(p))
