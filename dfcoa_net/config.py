@@ -139,6 +139,12 @@ class FormationConfig(Strict):
     width_m: PosFloat = 2.0  # lateral extent of the rectangle (w)
     length_m: PosFloat = 2.0  # longitudinal extent of the rectangle (l)
     spacing_m: PosFloat = 1.5  # neighbour spacing for the other shapes
+    # lateral slot squeezing in narrow gaps (dfcoa_net.control.squeeze); horizon 0 disables it
+    squeeze_horizon_s: NonNegFloat = 3.0
+    squeeze_samples: Annotated[int, Field(ge=1, le=64)] = 7
+    squeeze_margin_m: NonNegFloat = 0.3
+    squeeze_min_factor: Annotated[float, Field(ge=0, le=1)] = 0.3
+    squeeze_steps: Annotated[int, Field(ge=2, le=64)] = 15
 
 
 class ControllerConfig(Strict):
@@ -258,7 +264,9 @@ class MetricsConfig(Strict):
     tau_c_m: PosFloat = 0.5
     tau_s_m: PosFloat = 0.5
     fste_window_s: PosFloat = 2.0
-    risk_lambda1: NonNegFloat = 1.0
+    # R sums ordered pairs i != j (Eq. 11 as printed), so each pair counts twice: lambda1 = 0.5
+    # makes one pair at d_crit score exactly 1, as DESIGN.md section 7 intends.
+    risk_lambda1: NonNegFloat = 0.5
     risk_lambda2: NonNegFloat = 1.0
     risk_d_crit_m: PosFloat = 0.5
     risk_sensing_range_m: PosFloat = 3.5
@@ -270,7 +278,8 @@ class Scenario(Strict):
     description: str = ""
     notes: str = ""
     dt_s: PosFloat = 0.1
-    duration_s: PosFloat = 90.0
+    duration_s: PosFloat = 90.0  # a cap: the run ends settle_s after the VL reaches the goal
+    settle_s: NonNegFloat = 3.0
     seed: Annotated[int, Field(ge=0)] = 1
     start: tuple[Finite, Finite]
     start_heading_rad: Finite | None = None  # None: along the first leg of the plan
@@ -305,6 +314,26 @@ class Scenario(Strict):
         return Scenario.model_validate(data)
 
 
+def bundled_scenarios() -> dict[str, Path]:
+    """The scenario files shipped in ``dfcoa_net.configs`` (the repository's ``configs/``)."""
+    from importlib import resources
+
+    root = Path(str(resources.files("dfcoa_net.configs")))
+    return {p.stem: p for p in sorted(root.glob("*.toml"))}
+
+
+def resolve_scenario(name_or_path: str | Path) -> Path:
+    """A bundled scenario name (``scenario1``) or a path to a TOML file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    found = bundled_scenarios()
+    if str(name_or_path) in found:
+        return found[str(name_or_path)]
+    raise ConfigError(f"{name_or_path}: no such scenario file, and not a bundled scenario "
+                      f"(bundled: {', '.join(found) or 'none'})")
+
+
 def format_validation_error(source: str, err: ValidationError) -> str:
     lines = []
     for e in err.errors():
@@ -332,6 +361,9 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
         sc = Scenario.model_validate(raw)
     except ValidationError as exc:
         raise ConfigError(format_validation_error(str(p), exc)) from exc
+    if sc.map.path and not Path(sc.map.path).is_absolute():
+        # resolve now, so a resolved scenario written into a run directory still finds its map
+        sc = sc.with_overrides(**{"map.path": str((p.parent / sc.map.path).resolve())})
     for i, d in enumerate(sc.disturbances):
         if d.agent > sc.formation.n_agents:
             raise ConfigError(f"{p}: disturbances.{i}.agent: no agent {d.agent} "

@@ -265,3 +265,17 @@ def load_ros_map(path: str | Path) -> OccupancyGrid:
     free = occ < float(meta.get("free_thresh", 0.196))
     return OccupancyGrid(~free[::-1].copy(), float(meta["resolution"]),
                          (float(meta["origin"][0]), float(meta["origin"][1])), source=str(p))
+
+
+def grid_from_config(cfg, base_dir: str | Path = ".") -> OccupancyGrid:
+    """Build the grid a scenario's ``[map]`` table describes (``cfg`` is a ``MapConfig``)."""
+    base = Path(base_dir)
+    if cfg.source == "shapes":
+        return OccupancyGrid.from_shapes(cfg.width_m, cfg.height_m, cfg.resolution_m, cfg.rects,
+                                         cfg.circles, cfg.polygons, cfg.border_m)
+    path = Path(cfg.path)
+    if not path.is_absolute():
+        path = base / path
+    if cfg.source == "ros":
+        return load_ros_map(path)
+    return OccupancyGrid.from_movingai(path, cfg.cell_m)

@@ -1,1 +1,7 @@
-"""World-server: pure simulation core (kinematics, collisions, LiDAR, odometry) and, later, its Zenoh shell."""
+"""World-server: pure simulation core and, later, its Zenoh shell (DESIGN.md sections 3-4).
+
+Core modules (no I/O, no Zenoh, randomness only from a passed-in ``np.random.Generator``):
+``kinematics`` (diff-drive, paper Eq. 1-2), ``lidar`` (vectorised 2-D LiDAR over the map and the
+other robots), ``odometry`` (noisy wheel encoders), ``sim`` (``WorldSim``: clock, disturbances,
+collisions, sensor and truth frames).
+"""

@@ -1,0 +1,88 @@
+"""One UGV's onboard pipeline, pure: what the agent process runs once per tick.
+
+Per tick (DESIGN.md section 6): MCL update (Algorithm 3) -> pose estimate -> neighbours from the
+scan alone -> slot target (Algorithm 2, Eq. 30; squeezed laterally where the agent's own map says
+the slot has no room) -> corrected formation law (Eq. 15-28) -> improved VFH* safety layer
+(Algorithm 1) -> saturation -> command.
+
+Inputs are only the agent's own sensors and the VL state: the decentralisation invariant.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from dfcoa_net.config import Scenario
+from dfcoa_net.control.formation import slot_targets
+from dfcoa_net.control.law import formation_law
+from dfcoa_net.control.neighbours import detect_neighbours
+from dfcoa_net.control.squeeze import squeeze_slot
+from dfcoa_net.control.vfh import SafetyFilter
+from dfcoa_net.localization import Mcl
+from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.state import AgentStatus, Command, SensorFrame, VLState
+
+MODES = ("formation", "avoid", "safe_stop", "no_leader", "lost")
+
+
+class AgentCore:
+    def __init__(
+        self,
+        agent_id: int,
+        scenario: Scenario,
+        grid: OccupancyGrid,
+        slot: np.ndarray,
+        initial_pose: np.ndarray,
+        rng: np.random.Generator,
+        likelihood_field=None,
+        initial_cov: np.ndarray | None = None,
+    ):
+        self.agent_id = agent_id
+        self._sc = scenario
+        self._grid = grid
+        self.slot = np.asarray(slot, dtype=float)
+        self.mcl = Mcl(likelihood_field if likelihood_field is not None else grid, scenario.mcl,
+                       scenario.lidar, np.asarray(initial_pose, dtype=float), rng,
+                       initial_cov=initial_cov)
+        self.safety = SafetyFilter(scenario.vfh, scenario.robot, scenario.controller)
+        self._seq = 0
+        self._last_cmd = np.zeros(2)
+
+    def step(self, sensors: SensorFrame, vl: VLState | None) -> tuple[Command, AgentStatus]:
+        t0 = time.perf_counter()
+        sc = self._sc
+        est = self.mcl.step(sensors.odom_pose, sensors.ranges_m, sensors.angle_min_rad,
+                            sensors.angle_increment_rad)
+        det = detect_neighbours(sensors.ranges_m, sensors.angle_min_rad,
+                                sensors.angle_increment_rad, est.pose, self._grid, sc.vfh,
+                                sc.robot.body_radius_m)
+        e_x = e_y = 0.0
+        steer = float(est.pose[2])
+        if vl is None or sensors.stamp_s - vl.stamp_s > sc.timeouts.vl_timeout_s:
+            # No fresh reference: brake at the wheel limit's pace, never a burst (section 6).
+            mode = "no_leader"
+            v = _toward_zero(self._last_cmd[0], sc.controller.max_speed_mps * sc.dt_s * 2)
+            w = 0.0
+        else:
+            slot = squeeze_slot(self.slot, vl.pose, vl.twist, self._grid,
+                                sc.robot.body_radius_m, sc.formation)
+            target = slot_targets(vl.pose, slot[None, :])[0]
+            law = formation_law(est.pose, vl.pose, vl.twist, slot, sc.controller)
+            e_x, e_y = law.e_x, law.e_y
+            out = self.safety.step(est.pose, det.points_map, det.neighbours, det.unknown_points,
+                                   law.v, law.w, target)
+            v, w, mode, steer = out.v, out.w, out.mode, out.steer_rad
+        self._last_cmd = np.array([v, w])
+        compute_s = time.perf_counter() - t0
+        cmd = Command(self.agent_id, sensors.tick, self._seq, float(v), float(w), compute_s)
+        self._seq += 1
+        status = AgentStatus(self.agent_id, sensors.tick, est.pose.copy(), est.cov.copy(),
+                             float(e_x), float(e_y), mode, int(est.n_particles),
+                             det.neighbours.copy(), float(steer), compute_s)
+        return cmd, status
+
+
+def _toward_zero(x: float, step: float) -> float:
+    return float(np.sign(x) * max(abs(x) - step, 0.0))

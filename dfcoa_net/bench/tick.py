@@ -1,0 +1,62 @@
+"""Benchmark: one whole in-process tick (leader + world + N agents) and a full run's wall time.
+
+The tick is broken into its parts (VL step, world sense, agent steps, world step) so a slow part
+is visible. The baseline side by side is real time itself (dt per tick) and the project's goal of
+a 90 s scenario-1 run of 4 UGVs in under 15 s of wall time.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from dfcoa_net.config import Scenario
+from dfcoa_net.maps import OccupancyGrid
+
+
+def run_tick_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float = 90.0) -> dict:
+    from dfcoa_net.run.engine import build_fleet
+
+    n = scenario.formation.n_agents
+    t_build = time.perf_counter()
+    fleet = build_fleet(scenario, grid, n, scenario.seed)
+    build_s = time.perf_counter() - t_build
+    parts = {"leader": [], "sense": [], "agents": [], "world_step": [], "tick": []}
+    ticks = int(round(sim_s / scenario.dt_s))
+    cmds = np.zeros((n, 2))
+    t_run = time.perf_counter()
+    for k in range(ticks):
+        t0 = time.perf_counter()
+        vl = fleet.leader.step(k)
+        t1 = time.perf_counter()
+        frames = fleet.world.sense()
+        t2 = time.perf_counter()
+        cmds[:] = 0.0
+        for f in frames:
+            cmd, _ = fleet.agents[f.agent_id - 1].step(f, vl)
+            cmds[f.agent_id - 1] = (cmd.v_mps, cmd.w_radps)
+        t3 = time.perf_counter()
+        fleet.world.step(cmds)
+        t4 = time.perf_counter()
+        for name, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0), strict=True):
+            parts[name].append(dt * 1e3)
+    run_s = time.perf_counter() - t_run
+    return {"agents": n, "ticks": ticks, "sim_s": ticks * scenario.dt_s, "build_s": build_s,
+            "run_s": run_s, "parts_ms": {k: (float(np.mean(v)), float(np.percentile(v, 90)))
+                                         for k, v in parts.items()},
+            "dt_ms": scenario.dt_s * 1e3}
+
+
+def format_tick_bench(r: dict) -> str:
+    lines = [f"In-process tick, {r['agents']} UGVs, {r['ticks']} ticks "
+             f"({r['sim_s']:.0f} s of sim); set-up {r['build_s']:.2f} s", "",
+             "| part | mean ms | p90 ms |", "|---|---:|---:|"]
+    for k, (mean, p90) in r["parts_ms"].items():
+        lines.append(f"| {k} | {mean:.3f} | {p90:.3f} |")
+    rt = r["sim_s"] / r["run_s"]
+    lines += ["", f"whole run: {r['run_s']:.2f} s wall for {r['sim_s']:.0f} s sim = "
+              f"{rt:.1f}x real time (baseline: real time, dt = {r['dt_ms']:.0f} ms per tick); "
+              f"goal 90 s in <= 15 s (6x): {'met' if rt >= 6 else 'NOT met'} "
+              f"({r['run_s'] * 90 / r['sim_s']:.2f} s per 90 s)"]
+    return "\n".join(lines)

@@ -1,0 +1,213 @@
+"""The ``dfcoa-net`` command line: thin typer commands that delegate to the library.
+
+Exit codes: 0 success, 1 a run failed (goal missed is not a failure; a crash is), 2 bad input
+(a wrong file, field or value; the message names the file, the field and the reason).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from dfcoa_net.config import ConfigError, bundled_scenarios, load_scenario, resolve_scenario
+from dfcoa_net.maps import MapError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="DFCOA multi-UGV formation control and obstacle avoidance over Zenoh.")
+bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks; each prints ratios against a "
+                        "baseline run side by side in the same process.")
+app.add_typer(bench_app, name="bench")
+console = Console(stderr=False)
+err_console = Console(stderr=True)
+
+
+class Shape(str, Enum):
+    rectangle = "rectangle"
+    line = "line"
+    column = "column"
+    wedge = "wedge"
+    diamond = "diamond"
+    circle = "circle"
+    grid = "grid"
+
+
+class VfhProfile(str, Enum):
+    paper = "paper"
+    tuned = "tuned"
+
+
+def _fail(msg: str, code: int = 2) -> typer.Exit:
+    err_console.print(f"[red]error:[/red] {msg}", highlight=False)
+    return typer.Exit(code)
+
+
+def _load(name_or_path: str, overrides: dict):
+    from dfcoa_net.maps import grid_from_config
+
+    try:
+        path = resolve_scenario(name_or_path)
+        scenario, base = load_scenario(path)
+        if overrides:
+            scenario = scenario.with_overrides(**overrides)
+        grid = grid_from_config(scenario.map, base)
+    except (ConfigError, MapError) as exc:
+        raise _fail(str(exc)) from exc
+    except Exception as exc:  # pydantic errors from overrides
+        raise _fail(f"{name_or_path}: {exc}") from exc
+    return scenario, grid
+
+
+@app.command()
+def scenarios() -> None:
+    """List the bundled scenarios."""
+    from dfcoa_net.config import load_scenario
+
+    for name, path in bundled_scenarios().items():
+        sc, _ = load_scenario(path)
+        console.print(f"[bold]{name}[/bold]  {sc.description}  ({path})", highlight=False)
+
+
+@app.command()
+def validate(file: Annotated[Path, typer.Argument(help="A scenario TOML file.")]) -> None:
+    """Check a scenario file: parse, validate every field, build its map and plan its path."""
+    from dfcoa_net.leader import PlanningError, make_plan
+
+    scenario, grid = _load(str(file), {})
+    try:
+        plan = make_plan(scenario, grid)
+    except PlanningError as exc:
+        raise _fail(f"{file}: {exc}") from exc
+    console.print(f"{file}: ok ({scenario.name}: map {grid.cols}x{grid.rows} cells at "
+                  f"{grid.resolution_m} m, {len(plan.waypoints)} waypoints)", highlight=False)
+
+
+@app.command()
+def simulate(
+    scenario: Annotated[str, typer.Argument(help="Bundled scenario name or TOML file.")] = "scenario1",
+    agents: Annotated[int | None, typer.Option(min=1, max=256, help="Number of UGVs.")] = None,
+    seed: Annotated[int | None, typer.Option(min=0, help="Random seed (default: the file's).")] = None,
+    out: Annotated[Path | None, typer.Option(help="Run directory (default runs/<utc>-<scenario>).")] = None,
+    shape: Annotated[Shape | None, typer.Option(help="Formation shape override.")] = None,
+    vfh_profile: Annotated[VfhProfile | None, typer.Option(help="VFH* parameter profile.")] = None,
+    plots: Annotated[bool, typer.Option(help="Write plots/*.png.")] = True,
+) -> None:
+    """Run a scenario in one process (the reference engine) and write a run directory."""
+    from dfcoa_net.run.rundir import default_run_dir, simulate_to_dir
+
+    overrides: dict = {}
+    if agents is not None:
+        overrides["formation.n_agents"] = agents
+    if shape is not None:
+        overrides["formation.shape"] = shape.value
+    if vfh_profile is not None:
+        overrides["vfh"] = {"profile": vfh_profile.value}
+    sc, grid = _load(scenario, overrides)
+    run_dir = out or default_run_dir(sc.name)
+    metrics = simulate_to_dir(sc, grid, run_dir, seed=seed, plots=plots, console=console)
+    from dfcoa_net.run.report import console_table
+
+    console.print(console_table(metrics))
+    console.print(f"run directory: {run_dir}", highlight=False)
+
+
+@app.command()
+def report(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> None:
+    """Rebuild metrics.json, report.md and plots/ of a run directory from its recording."""
+    from dfcoa_net.run.rundir import rebuild_report
+
+    try:
+        metrics = rebuild_report(run_dir)
+    except FileNotFoundError as exc:
+        raise _fail(f"{run_dir}: {exc}") from exc
+    from dfcoa_net.run.report import console_table
+
+    console.print(console_table(metrics))
+
+
+def _xy(text: str, what: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise _fail(f"--{what}: expected X,Y, got {text!r}") from exc
+    return x, y
+
+
+@app.command()
+def plan(
+    map_: Annotated[str, typer.Argument(metavar="MAP", help="Scenario name/TOML, ROS map YAML or MovingAI .map.")],
+    start: Annotated[str, typer.Option(help="X,Y: metres for scenarios/ROS maps, cells (col,row) for .map.")],
+    goal: Annotated[str, typer.Option(help="X,Y like --start.")],
+    method: Annotated[str, typer.Option(help="classic or improved.")] = "improved",
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Plan one path with classic or improved A* and print its statistics."""
+    from dfcoa_net.run.planning_cli import plan_command
+
+    if method not in ("classic", "improved"):
+        raise _fail(f"--method: expected classic or improved, got {method!r}")
+    try:
+        result = plan_command(map_, _xy(start, "start"), _xy(goal, "goal"), method)
+    except (ConfigError, MapError, ValueError) as exc:
+        raise _fail(str(exc)) from exc
+    if as_json:
+        console.print_json(json.dumps(result))
+    else:
+        for k, v in result.items():
+            if k != "path":
+                console.print(f"{k}: {v}", highlight=False)
+        console.print(f"path: {len(result['path'])} waypoints", highlight=False)
+
+
+@bench_app.command("plan")
+def bench_plan(samples: Annotated[int, typer.Option(min=1, help="Rows per MovingAI map.")] = 20) -> None:
+    """Improved vs classic A* (and pyastar2d when installed) on scenario and MovingAI maps."""
+    from dfcoa_net.run.benches import bench_plan as run
+
+    console.print(run(samples), markup=False, highlight=False)
+
+
+@bench_app.command("mcl")
+def bench_mcl() -> None:
+    """MCL update time at 500 and 5000 particles x 120 beams."""
+    from dfcoa_net.run.benches import bench_mcl as run
+
+    console.print(run(), markup=False, highlight=False)
+
+
+@bench_app.command("lidar")
+def bench_lidar() -> None:
+    """World LiDAR time for 4, 16 and 64 robots x 360 beams."""
+    from dfcoa_net.run.benches import bench_lidar as run
+
+    console.print(run(), markup=False, highlight=False)
+
+
+@bench_app.command("tick")
+def bench_tick(
+    scenario: Annotated[str, typer.Argument(help="Scenario.")] = "scenario1",
+    agents: Annotated[int, typer.Option(min=1)] = 4,
+    sim_s: Annotated[float, typer.Option(help="Simulated seconds to run.")] = 90.0,
+) -> None:
+    """One whole in-process tick (world + leader + N agents), and a full run's wall time."""
+    from dfcoa_net.run.benches import bench_tick as run
+
+    sc, grid = _load(scenario, {"formation.n_agents": agents})
+    console.print(run(sc, grid, sim_s), markup=False, highlight=False)
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:
+        err_console.print("interrupted")
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,233 @@
+"""Monte Carlo localisation of one UGV (paper Algorithm 3, MATLAB ``monteCarloLocalization``
+semantics; DESIGN.md section 6 "MCL").
+
+Owns ``Mcl`` (the particle filter an agent steps once per sensor frame), ``MclEstimate`` (what a
+step reports) and ``weighted_pose_stats`` (weighted mean with a circular mean for theta, and the
+weighted covariance with wrapped heading deviations).
+
+One step, as MATLAB and ROS AMCL do it:
+1. The first step after construction or ``reset`` anchors the odometry and weighs the initial
+   particles with the scan (no motion). Later steps update only when |dx|, |dy| or |dtheta| of
+   the odometry since the last update (odometry frame) exceeds ``update_thresholds``.
+2. An update moves every particle with the odometry motion model (``motion.py``), adds the scan
+   log-likelihood (``likelihood_field.py``, ``num_beams`` beams evenly subsampled, invalid ones
+   dropped) to the log-weights, and takes the weighted estimate.
+3. Every ``resampling_interval`` updates the set is resampled: KLD-sampling picks the count in
+   [particle_min, particle_max], low-variance resampling draws it (``resampling.py``).
+Global localisation is off (Algorithm 3: ``GlobalLocalization = false``): particles start around
+the given pose.
+
+Between updates MATLAB returns the last update's estimate. Here that estimate is carried
+forward by the odometry increment since the update, so a controller running every tick never
+acts on a pose that lags by up to the update thresholds; ``updated`` still says whether the
+filter itself ran.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dfcoa_net.config import LidarConfig, MclConfig
+from dfcoa_net.localization.likelihood_field import (
+    LikelihoodField,
+    LikelihoodWorkspace,
+    scan_range_limits_m,
+)
+from dfcoa_net.localization.motion import sample_odometry_motion, wrap_scalar
+from dfcoa_net.localization.resampling import (
+    kld_sample_count,
+    kld_z_quantile,
+    low_variance_resample,
+)
+from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.state import wrap_angle
+
+
+@dataclass(frozen=True)
+class MclEstimate:
+    pose: np.ndarray  # (3,) map frame [x, y, theta]
+    cov: np.ndarray  # (3, 3), theta deviations wrapped
+    n_particles: int
+    updated: bool  # True when this step ran a filter update
+
+
+def weighted_pose_stats(particles: np.ndarray, weights: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted mean pose (circular mean for theta) and weighted covariance (3, 3)."""
+    p = np.asarray(particles, dtype=float)
+    w = np.asarray(weights, dtype=float)
+    w = w / w.sum()
+    theta = float(np.arctan2(w @ np.sin(p[:, 2]), w @ np.cos(p[:, 2])))
+    mean = np.array([w @ p[:, 0], w @ p[:, 1], theta])
+    d = p - mean
+    d[:, 2] = wrap_angle(d[:, 2])
+    cov = (d * w[:, None]).T @ d
+    return mean, 0.5 * (cov + cov.T)
+
+
+def _as_cov(cov, what: str) -> np.ndarray:
+    """(3,) variances or a (3, 3) symmetric positive semi-definite matrix -> (3, 3)."""
+    c = np.asarray(cov, dtype=float)
+    if c.shape == (3,):
+        c = np.diag(c)
+    if c.shape != (3, 3) or not np.all(np.isfinite(c)):
+        raise ValueError(f"{what} must be (3,) variances or a finite (3, 3) matrix")
+    if not np.allclose(c, c.T, atol=1e-12) or np.linalg.eigvalsh(c).min() < -1e-12:
+        raise ValueError(f"{what} must be symmetric positive semi-definite")
+    return c
+
+
+def _as_pose(pose, what: str) -> np.ndarray:
+    p = np.asarray(pose, dtype=float).reshape(-1)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"{what} must be a finite (3,) [x, y, theta]")
+    return p
+
+
+def _compose_relative(est: np.ndarray, odom_ref: np.ndarray, odom: np.ndarray) -> np.ndarray:
+    """``est`` moved by the odometry increment odom_ref -> odom (expressed in the robot frame)."""
+    c0, s0 = math.cos(odom_ref[2]), math.sin(odom_ref[2])
+    dx, dy = odom[0] - odom_ref[0], odom[1] - odom_ref[1]
+    fx, fy = c0 * dx + s0 * dy, -s0 * dx + c0 * dy  # increment in the robot frame at odom_ref
+    c, s = math.cos(est[2]), math.sin(est[2])
+    return np.array([est[0] + c * fx - s * fy, est[1] + s * fx + c * fy,
+                     wrap_scalar(est[2] + odom[2] - odom_ref[2])])
+
+
+class Mcl:
+    """Particle filter for one robot; see the module docstring for one step's semantics.
+
+    ``field_or_grid``: a shared ``LikelihoodField`` (must match ``cfg``/``lidar``) or an
+    ``OccupancyGrid`` to build a private one from. ``initial_cov``: (3,) variances or (3, 3);
+    default ``diag(cfg.initial_cov_diag)`` (MATLAB's InitialCovariance holds variances).
+    All randomness comes from ``rng``.
+    """
+
+    def __init__(
+        self,
+        field_or_grid: LikelihoodField | OccupancyGrid,
+        cfg: MclConfig,
+        lidar: LidarConfig,
+        initial_pose,
+        rng: np.random.Generator,
+        initial_cov=None,
+    ) -> None:
+        if isinstance(field_or_grid, OccupancyGrid):
+            field = LikelihoodField.from_config(field_or_grid, cfg, lidar)
+        elif isinstance(field_or_grid, LikelihoodField):
+            field = field_or_grid
+            if not field.matches(cfg, lidar):
+                raise ValueError("the shared LikelihoodField was built with other sensor-model "
+                                 "parameters than this MclConfig/LidarConfig")
+        else:
+            raise TypeError("field_or_grid must be a LikelihoodField or an OccupancyGrid")
+        self.field = field
+        self.cfg = cfg
+        self.lidar = lidar
+        self._rng = rng
+        self._range_min_m, self._range_max_m = scan_range_limits_m(cfg, lidar)
+        self._z = kld_z_quantile(cfg.kld_z)
+        self._thresholds = tuple(float(t) for t in cfg.update_thresholds)
+        self._workspace = LikelihoodWorkspace()
+        self._beam_key: tuple | None = None
+        self._beam_idx = np.zeros(0, dtype=np.int64)
+        self._beam_cos = self._beam_sin = np.zeros(0)
+        self.reset(initial_pose, initial_cov)
+
+    # ------------------------------------------------------------------ state access
+    @property
+    def particles(self) -> np.ndarray:
+        """(n, 3) current particles (a read-only view)."""
+        v = self._particles.view()
+        v.setflags(write=False)
+        return v
+
+    @property
+    def weights(self) -> np.ndarray:
+        """(n,) normalised weights of the current particles."""
+        w = np.exp(self._logw - self._logw.max())
+        return w / w.sum()
+
+    @property
+    def n_particles(self) -> int:
+        return int(self._particles.shape[0])
+
+    @property
+    def update_count(self) -> int:
+        return self._updates
+
+    def estimate(self) -> MclEstimate:
+        """The last estimate (as of the last update or reset), without stepping."""
+        return MclEstimate(self._est_pose.copy(), self._est_cov.copy(), self.n_particles, False)
+
+    def reset(self, pose, cov=None) -> None:
+        """Restart around ``pose`` (e.g. from a checkpoint): ``cfg.initial_particles`` particles
+        drawn from N(pose, cov); the next step re-anchors odometry and weighs the scan."""
+        pose = _as_pose(pose, "pose")
+        c = _as_cov(self.cfg.initial_cov_diag if cov is None else cov, "cov")
+        p = self._rng.multivariate_normal(pose, c, size=self.cfg.initial_particles,
+                                          method="eigh")
+        p[:, 2] = wrap_angle(p[:, 2])
+        self._particles = p
+        self._logw = np.zeros(len(p))
+        self._odom_ref: np.ndarray | None = None
+        self._updates = 0
+        self._est_pose, self._est_cov = weighted_pose_stats(p, np.ones(len(p)))
+
+    # ------------------------------------------------------------------------ stepping
+    def step(self, odom_pose, ranges_m, angle_min_rad: float, angle_increment_rad: float
+             ) -> MclEstimate:
+        """One sensor frame: odometry pose (odom frame) and a LiDAR scan (float32 ranges,
+        +inf no return, nan dropout). Returns the estimate after this frame."""
+        odom = _as_pose(odom_pose, "odom_pose")
+        if self._odom_ref is not None:
+            dx, dy = odom[0] - self._odom_ref[0], odom[1] - self._odom_ref[1]
+            dth = wrap_scalar(odom[2] - self._odom_ref[2])
+            tx, ty, tth = self._thresholds
+            if not (abs(dx) > tx or abs(dy) > ty or abs(dth) > tth):
+                pose = _compose_relative(self._est_pose, self._odom_ref, odom)
+                return MclEstimate(pose, self._est_cov.copy(), self.n_particles, False)
+            self._particles = sample_odometry_motion(
+                self._particles, self._odom_ref, odom, self.cfg.motion_noise, self._rng)
+        self._odom_ref = odom
+
+        beams = self.beam_endpoints(ranges_m, angle_min_rad, angle_increment_rad)
+        if len(beams):
+            self._logw += self.field.log_likelihood(self._particles, beams, self._workspace)
+        self._logw -= self._logw.max()  # keeps the running log-weights near 0
+        w = np.exp(self._logw)
+        self._est_pose, self._est_cov = weighted_pose_stats(self._particles, w)
+        self._updates += 1
+        if self._updates % self.cfg.resampling_interval == 0:
+            self._resample(w)
+        return MclEstimate(self._est_pose.copy(), self._est_cov.copy(), self.n_particles, True)
+
+    def _resample(self, w: np.ndarray) -> None:
+        cfg = self.cfg
+        n = kld_sample_count(self._particles, w, self._rng, n_min=cfg.particle_min,
+                             n_max=cfg.particle_max, epsilon=cfg.kld_epsilon, z=self._z,
+                             bin_m=cfg.kld_bin_m, bin_rad=cfg.kld_bin_rad)
+        idx = low_variance_resample(w, n, self._rng)
+        self._particles = self._particles[idx]
+        self._logw = np.zeros(n)
+
+    def beam_endpoints(self, ranges_m, angle_min_rad: float, angle_increment_rad: float
+                        ) -> np.ndarray:
+        """(b, 2) robot-frame end points of the valid beams among ``num_beams`` subsampled."""
+        r_all = np.asarray(ranges_m).reshape(-1)
+        key = (r_all.shape[0], float(angle_min_rad), float(angle_increment_rad))
+        if key != self._beam_key:
+            # Evenly spaced over the whole scan (i*n//k), so a 360-degree scan keeps its
+            # symmetry; the trigonometry is redone only when the scan geometry changes.
+            n, k = key[0], min(self.cfg.num_beams, key[0])
+            self._beam_idx = (np.arange(k) * n) // k if k else np.zeros(0, dtype=np.int64)
+            ang = angle_min_rad + angle_increment_rad * self._beam_idx
+            self._beam_cos, self._beam_sin = np.cos(ang), np.sin(ang)
+            self._beam_key = key
+        r = r_all[self._beam_idx].astype(float)
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(r) & (r >= self._range_min_m) & (r <= self._range_max_m)
+        return np.stack([r[ok] * self._beam_cos[ok], r[ok] * self._beam_sin[ok]], axis=1)

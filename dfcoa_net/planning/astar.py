@@ -1,0 +1,267 @@
+"""Classic and improved A* on a boolean grid (paper Eq. 12-13, Fig. 7; DESIGN.md section 5).
+
+Owns the planning API on cells: ``plan`` (one call), ``GridPlanner`` (one grid, many plans; it
+caches the padded mask, the o(n) fields and the clearance lookup so repeated plans on the same
+map recompute nothing), ``PlanResult`` and ``warmup`` (compiles the kernels ahead of any timing).
+
+Cells are (col, row) as in MovingAI ``.scen`` files; ``blocked`` is indexed [row, col]. The grid's
+orientation does not matter here (the world wrapper in ``world.py`` handles map frames).
+
+- classic: 8-connected, straight 1, diagonal sqrt(2), no corner cutting, octile heuristic;
+  exactly optimal.
+- improved: f = g + h (1 - (alpha/c2)(R - r)/R) + o, early exit once the expanded node sees the
+  goal, diagonals preferred on ties, line-of-sight pruning of the result. alpha is signed; a
+  negative alpha raises the heuristic weight above 1 towards the goal (Pohl-style dynamic
+  weighting), which is what yields fewer expansions.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from ..config import PlannerConfig
+from . import kernels
+from .penalty import obstacle_penalty
+
+Cell = tuple[int, int]
+
+# Sample spacing (cells) when measuring a path's clearance along its segments.
+_CLEARANCE_STEP_CELLS = 0.25
+
+_IMPROVED_KEYS = frozenset({
+    "alpha", "c2", "beta", "c1", "influence_radius_cells", "influence_radius_m", "eps_cells",
+    "eps_m", "penalty_in_g", "los_early_exit", "shorten", "resolution_m", "penalty",
+})
+_CLASSIC_KEYS = frozenset({"shorten", "resolution_m"})
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """One plan. ``length`` is Euclidean along ``path`` (cells); ``seconds`` covers the search,
+    path reconstruction and shortening (not input checks, not the per-grid precomputation, not
+    the clearance measurement)."""
+
+    path: list[Cell]
+    length: float
+    expanded: int
+    seconds: float
+    found: bool
+    min_clearance_cells: float
+    method: str = "classic"
+    saw_goal: bool = field(default=False)  # improved: ended by the line-of-sight early exit
+
+
+def path_length(path: list[Cell] | np.ndarray) -> float:
+    p = np.asarray(path, dtype=float).reshape(-1, 2)
+    if len(p) < 2:
+        return 0.0
+    return float(np.hypot(*(p[1:] - p[:-1]).T).sum())
+
+
+class GridPlanner:
+    """Plans on one fixed grid; per-grid work is done once and cached on the instance."""
+
+    def __init__(self, blocked: np.ndarray, resolution_m: float = 1.0):
+        b = np.asarray(blocked)
+        if b.ndim != 2 or b.size == 0:
+            raise ValueError("blocked must be a non-empty 2-D array indexed [row, col]")
+        if not (resolution_m > 0 and math.isfinite(resolution_m)):
+            raise ValueError("resolution_m must be a positive finite number")
+        self.blocked = np.ascontiguousarray(b, dtype=bool)
+        self.blocked.setflags(write=False)
+        self.resolution_m = float(resolution_m)
+        self.rows, self.cols = self.blocked.shape
+        self.width = self.cols + 2  # padded: one blocked ring removes bounds checks
+        pad = np.pad(~self.blocked, 1, constant_values=False)
+        self._free_pad = pad
+        self._free = np.ascontiguousarray(pad, dtype=np.uint8).ravel()
+        self._moves = kernels.move_mask(self._free, self.width)
+        self._penalties: dict[tuple, np.ndarray] = {}
+        self._features: np.ndarray | None = None
+        self._no_penalty = np.empty(0, dtype=np.float64)
+
+    # ------------------------------------------------------------------ caches
+    def penalty_field(self, beta: float, c1: float, influence_radius_cells: float,
+                      eps_cells: float) -> np.ndarray:
+        """o(n) on the grid (unpadded, [row, col], cell-cost units); cached per parameter set."""
+        flat = self._penalty_cached(beta, c1, influence_radius_cells, eps_cells)
+        return flat.reshape(self.rows + 2, self.width)[1:-1, 1:-1]
+
+    def _penalty_cached(self, beta: float, c1: float, influence_radius_cells: float,
+                        eps_cells: float) -> np.ndarray:
+        key = (float(beta), float(c1), float(influence_radius_cells), float(eps_cells))
+        if key not in self._penalties:
+            o = obstacle_penalty(self.blocked, beta, c1, influence_radius_cells, eps_cells,
+                                 self.resolution_m)
+            flat = np.pad(o, 1).ravel()
+            flat.setflags(write=False)
+            self._penalties[key] = flat
+        return self._penalties[key]
+
+    def _penalty_flat(self, params: dict) -> np.ndarray:
+        given = params.get("penalty")
+        if given is not None:
+            o = np.asarray(given, dtype=np.float64)
+            if o.shape != self.blocked.shape:
+                raise ValueError(f"penalty field shape {o.shape} != grid shape "
+                                 f"{self.blocked.shape}")
+            return np.ascontiguousarray(np.pad(o, 1)).ravel()
+        if params["beta"] == 0.0 or params["influence_radius_cells"] <= 0.0:
+            return self._no_penalty
+        return self._penalty_cached(params["beta"], params["c1"],
+                                    params["influence_radius_cells"], params["eps_cells"])
+
+    def clearance(self, path: list[Cell] | np.ndarray) -> float:
+        """Minimum distance (cells) from the polyline ``path`` to a blocked cell centre.
+
+        Sampled every quarter cell along each segment; the map border counts as blocked. Each
+        sample is compared with the nearest blocked cells (feature transform) of the 3x3 cells
+        around it, which is exact to a small fraction of a cell.
+        """
+        p = np.asarray(path, dtype=float).reshape(-1, 2)
+        if len(p) == 0:
+            return math.nan
+        if self._features is None:
+            self._features = ndimage.distance_transform_edt(
+                self._free_pad, return_distances=False, return_indices=True).astype(np.float64)
+        pts = sample_polyline(p, _CLEARANCE_STEP_CELLS) + 1.0  # padded frame (col, row)
+        return float(kernels.nearest_feature_distance(pts, self._features[0],
+                                                      self._features[1]))
+
+    # ------------------------------------------------------------------ checks
+    def _node(self, cell, what: str) -> int:
+        try:
+            c, r = (int(v) for v in cell)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{what} must be a (col, row) pair of integers, got {cell!r}") from exc
+        if not (0 <= c < self.cols and 0 <= r < self.rows):
+            raise ValueError(f"{what} (col={c}, row={r}) is outside the grid "
+                             f"({self.cols} cols x {self.rows} rows)")
+        if self.blocked[r, c]:
+            raise ValueError(f"{what} (col={c}, row={r}) is on a blocked cell")
+        return (r + 1) * self.width + (c + 1)
+
+    def _cells(self, nodes: np.ndarray) -> list[Cell]:
+        rows, cols = np.divmod(nodes, self.width)
+        return list(zip((cols - 1).tolist(), (rows - 1).tolist(), strict=True))
+
+    def visible(self, a: Cell, b: Cell) -> bool:
+        """Line of sight between two free cells (supercover, no corner cutting)."""
+        na, nb = self._node(a, "a"), self._node(b, "b")
+        ra, rb = divmod(na, self.width), divmod(nb, self.width)
+        return bool(kernels.line_of_sight(self._free, self.width, ra[1], ra[0], rb[1], rb[0]))
+
+    def path_visible(self, path: list[Cell]) -> bool:
+        """Every segment of ``path`` is line-of-sight free and every vertex is a free cell."""
+        nodes = np.array([self._node(p, "path vertex") for p in path], dtype=np.int64)
+        return bool(kernels.segments_visible(self._free, self.width, nodes))
+
+    # ------------------------------------------------------------------ planning
+    def plan(self, start: Cell, goal: Cell, method: str = "classic", **params) -> PlanResult:
+        """Plan from ``start`` to ``goal`` (cells). See ``plan`` for the parameters."""
+        s = self._node(start, "start")
+        g = self._node(goal, "goal")
+        if method == "classic":
+            _check_keys(params, _CLASSIC_KEYS, method)
+            alpha_c2, penalty, in_g, los, shorten = 0.0, self._no_penalty, False, False, bool(
+                params.get("shorten", False))
+        elif method == "improved":
+            _check_keys(params, _IMPROVED_KEYS, method)
+            p = improved_params(params, self.resolution_m)
+            alpha_c2 = p["alpha"] / p["c2"]
+            penalty = self._penalty_flat(p)
+            in_g, los, shorten = p["penalty_in_g"], p["los_early_exit"], p["shorten"]
+        else:
+            raise ValueError(f"method must be 'classic' or 'improved', got {method!r}")
+
+        t0 = time.perf_counter()
+        nodes, expanded, code = kernels.search(self._free, self._moves, self.width, s, g,
+                                               alpha_c2, penalty, in_g, los, shorten)
+        path = self._cells(nodes)
+        seconds = time.perf_counter() - t0
+
+        found = code != kernels.NOT_FOUND
+        return PlanResult(
+            path=path, length=path_length(path), expanded=int(expanded), seconds=seconds,
+            found=found, min_clearance_cells=self.clearance(path) if found else math.nan,
+            method=method, saw_goal=code == kernels.SAW_GOAL,
+        )
+
+
+def _check_keys(params: dict, allowed: frozenset, method: str) -> None:
+    unknown = set(params) - allowed
+    if unknown:
+        raise ValueError(f"unknown parameter(s) for method '{method}': {sorted(unknown)}; "
+                         f"allowed: {sorted(allowed)}")
+
+
+def improved_params(params: dict, resolution_m: float = 1.0) -> dict:
+    """Resolve improved-A* parameters: PlannerConfig defaults, metres converted to cells."""
+    d = PlannerConfig()
+    res = float(params.get("resolution_m", resolution_m))
+    out = {
+        "alpha": float(params.get("alpha", d.alpha)),
+        "c2": float(params.get("c2", d.c2)),
+        "beta": float(params.get("beta", d.beta)),
+        "c1": float(params.get("c1", d.c1)),
+        "penalty_in_g": bool(params.get("penalty_in_g", d.penalty_in_g)),
+        "los_early_exit": bool(params.get("los_early_exit", d.los_early_exit)),
+        "shorten": bool(params.get("shorten", d.shorten)),
+        "penalty": params.get("penalty"),
+    }
+    for name, default_m in (("influence_radius", d.influence_radius_m), ("eps", d.eps_m)):
+        cells, metres = params.get(f"{name}_cells"), params.get(f"{name}_m")
+        if cells is not None and metres is not None:
+            raise ValueError(f"give {name}_cells or {name}_m, not both")
+        out[f"{name}_cells"] = float(cells) if cells is not None else float(
+            default_m if metres is None else metres) / res
+    if out["c2"] <= 0 or out["c1"] <= 0:
+        raise ValueError("c1 and c2 must be > 0")
+    if out["beta"] < 0 or out["influence_radius_cells"] < 0 or out["eps_cells"] <= 0:
+        raise ValueError("beta and influence radius must be >= 0 and eps > 0")
+    return out
+
+
+def sample_polyline(p: np.ndarray, step: float) -> np.ndarray:
+    """Points along the polyline ``p`` (K, 2), at most ``step`` apart, vertices included."""
+    if len(p) == 1:
+        return p.copy()
+    seg = p[1:] - p[:-1]
+    n = np.maximum(np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / step), 1).astype(np.int64)
+    idx = np.repeat(np.arange(len(seg)), n)
+    t = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
+    return np.vstack([p[idx] + seg[idx] * t[:, None], p[-1:]])
+
+
+def plan(blocked: np.ndarray, start: Cell, goal: Cell, method: str = "classic",
+         **params) -> PlanResult:
+    """Plan on ``blocked`` ([row, col] bool) from ``start`` to ``goal`` ((col, row) cells).
+
+    ``method="classic"``: exact 8-connected A*; optional ``shorten`` (default False).
+    ``method="improved"``: keyword parameters mirror ``PlannerConfig`` (its values are the
+    defaults): ``alpha``, ``c2``, ``beta``, ``c1``, ``influence_radius_cells`` or
+    ``influence_radius_m``, ``eps_cells`` or ``eps_m``, ``penalty_in_g``, ``los_early_exit``,
+    ``shorten``; ``resolution_m`` (default 1) converts the metre values; ``penalty`` passes a
+    precomputed o(n) field (``GridPlanner.penalty_field``). For many plans on one grid use a
+    ``GridPlanner``, which caches the field.
+
+    Unreachable goal: ``found=False`` and an empty path. A start or goal that is blocked, out of
+    range or malformed raises ``ValueError``.
+    """
+    return GridPlanner(blocked, params.get("resolution_m", 1.0)).plan(start, goal, method,
+                                                                      **params)
+
+
+def warmup() -> None:
+    """Compile (or load from numba's cache) every kernel, so no timing includes compilation."""
+    b = np.zeros((4, 5), dtype=bool)
+    b[1, 2] = True
+    gp = GridPlanner(b)
+    gp.plan((0, 0), (4, 3), "classic", shorten=True)
+    gp.plan((0, 0), (4, 3), "improved")
+    gp.path_visible([(0, 0), (4, 3)])

@@ -1,0 +1,49 @@
+"""From a Recording to ``metrics.json``: the glue between the engine's arrays and ``metrics``.
+
+Adds what only a run knows: collisions per tick, the goal check on the formation (the VL must
+reach the goal *and* the live UGVs' centroid must end within ``goal_radius_m + tau_c_m`` of it),
+the VFH profile used, and the planner's statistics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dfcoa_net.config import Scenario
+from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.metrics import RunArrays, compute_metrics, metric_series
+from dfcoa_net.run.recording import Recording
+
+
+def run_arrays(rec: Recording) -> RunArrays:
+    return RunArrays(rec.t_s, rec.poses, rec.twists, rec.alive, rec.vl_pose, rec.vl_twist,
+                     rec.offsets, rec.est_pose)
+
+
+def collisions_per_tick(rec: Recording) -> np.ndarray:
+    per_tick = np.zeros(rec.ticks, dtype=int)
+    for tick, _i, _kind in rec.collisions:
+        per_tick[tick] += 1
+    return per_tick
+
+
+def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
+                window: tuple[float, float] | None = None,
+                series: dict | None = None) -> tuple[dict, dict]:
+    run = run_arrays(rec)
+    series = series if series is not None else metric_series(run, scenario.metrics, grid)
+    m = compute_metrics(run, scenario.metrics, grid, window=window, series=series,
+                        collisions=collisions_per_tick(rec), goal_xy=tuple(scenario.goal),
+                        goal_radius_m=scenario.leader.goal_radius_m, scenario=rec.scenario_name,
+                        seed=rec.seed, mode=rec.run_mode)
+    live = rec.alive[-1] & np.isfinite(rec.poses[-1, :, 0])
+    centroid = rec.poses[-1, live, :2].mean(axis=0) if live.any() else np.full(2, np.nan)
+    final_err = float(np.hypot(*(centroid - rec.goal)))
+    m["vl_goal_reached"] = m["goal_reached"]
+    m["final_centroid_goal_distance_m"] = final_err if np.isfinite(final_err) else None
+    m["goal_reached"] = bool(m["goal_reached"]) and bool(
+        final_err <= scenario.leader.goal_radius_m + scenario.metrics.tau_c_m)
+    m["vfh_profile"] = scenario.vfh.profile
+    m["formation_shape"] = scenario.formation.shape
+    m["planner"] = {"method": scenario.leader.planner.method, **rec.plan_stats}
+    return m, series

@@ -1,0 +1,102 @@
+"""The in-process reference engine: world, leader and N agents stepped in one process.
+
+It runs the lockstep order of DESIGN.md section 3 with exactly the step functions the processes
+use (``WorldSim``, ``VirtualLeader``, ``AgentCore``): tick k = clock(k) -> VL(k) -> sensors(k) ->
+cmd(k) from every live agent -> the world integrates once. The networked lockstep run must
+reproduce its ``metrics.json`` exactly, so every random stream is seeded from (seed, role):
+``fleet_rngs`` is the single place that decides them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from dfcoa_net.agent import MODES, AgentCore
+from dfcoa_net.config import Scenario
+from dfcoa_net.control.formation import slot_offsets, slot_targets
+from dfcoa_net.leader import VirtualLeader, make_plan
+from dfcoa_net.localization import LikelihoodField
+from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.planning import WorldPlan
+from dfcoa_net.run.recording import Recording
+from dfcoa_net.world.sim import WorldSim
+
+
+def world_rng(seed: int) -> np.random.Generator:
+    return np.random.default_rng([seed, 0])
+
+
+def agent_rng(seed: int, agent_id: int) -> np.random.Generator:
+    return np.random.default_rng([seed, agent_id])
+
+
+def initial_poses(vl_pose: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Agents start on their slots with the VL's heading (paper Eq. 4-5)."""
+    xy = slot_targets(vl_pose, offsets)
+    return np.column_stack([xy, np.full(len(xy), vl_pose[2])])
+
+
+@dataclass
+class Fleet:
+    scenario: Scenario
+    grid: OccupancyGrid
+    plan: WorldPlan
+    offsets: np.ndarray
+    world: WorldSim
+    leader: VirtualLeader
+    agents: list[AgentCore]
+
+
+def build_fleet(scenario: Scenario, grid: OccupancyGrid, n_agents: int, seed: int) -> Fleet:
+    plan = make_plan(scenario, grid)
+    leader = VirtualLeader(scenario, plan)
+    offsets = slot_offsets(scenario.formation, n_agents)
+    poses0 = initial_poses(leader.pose, offsets)
+    world = WorldSim(grid, scenario.robot, scenario.lidar, scenario.odometry,
+                     list(scenario.disturbances), poses0, scenario.dt_s, world_rng(seed))
+    field = LikelihoodField(grid, scenario.mcl)
+    agents = [AgentCore(i + 1, scenario, grid, offsets[i], poses0[i], agent_rng(seed, i + 1),
+                        likelihood_field=field) for i in range(n_agents)]
+    return Fleet(scenario, grid, plan, offsets, world, leader, agents)
+
+
+def run_simulation(
+    scenario: Scenario,
+    grid: OccupancyGrid,
+    n_agents: int | None = None,
+    seed: int | None = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> Recording:
+    """Run the scenario to its end (goal + settle_s, or duration_s) and return the recording."""
+    n = n_agents or scenario.formation.n_agents
+    seed = scenario.seed if seed is None else seed
+    fleet = build_fleet(scenario, grid, n, seed)
+    rec = Recording.empty(scenario, n, seed, fleet.offsets, fleet.plan, run_mode="simulate")
+    world, leader = fleet.world, fleet.leader
+    settle_ticks = int(round(scenario.settle_s / scenario.dt_s))
+    goal_tick: int | None = None
+    cmds = np.zeros((n, 2))
+    for k in range(scenario.n_ticks):
+        vl = leader.step(k)
+        frames = world.sense()
+        statuses = {}
+        cmds[:] = 0.0
+        for f in frames:
+            cmd, st = fleet.agents[f.agent_id - 1].step(f, vl)
+            cmds[f.agent_id - 1] = (cmd.v_mps, cmd.w_radps)
+            statuses[f.agent_id] = st
+        poses_before = world.poses.copy()
+        alive = world.alive.copy()
+        truth = world.step(cmds)
+        rec.append(k * scenario.dt_s, poses_before, truth.twists, alive, vl, statuses, cmds,
+                   truth.collisions)
+        if progress is not None:
+            progress((k + 1) * scenario.dt_s, scenario.duration_s)
+        if vl.goal_reached and goal_tick is None:
+            goal_tick = k
+        if goal_tick is not None and k - goal_tick >= settle_ticks:
+            break
+    return rec.finish(MODES)

@@ -1,0 +1,256 @@
+"""Improved VFH* (Algorithm 1, Eq. 29, Table 2) and the safety filter around the formation law."""
+
+import math
+
+import numpy as np
+import pytest
+
+from dfcoa_net.config import ControllerConfig, RobotConfig, VfhConfig
+from dfcoa_net.control.law import unicycle_step
+from dfcoa_net.control.neighbours import scan_to_map
+from dfcoa_net.control.vfh import (
+    SafetyFilter,
+    VfhStar,
+    add_repulsion,
+    corridor_clearance,
+    enlargement_mask,
+    polar_histogram,
+    sector_centres,
+    sector_of,
+    select_direction,
+)
+from dfcoa_net.state import wrap_angle
+
+ROBOT = RobotConfig()
+CTL = ControllerConfig()
+EMPTY = np.zeros((0, 2))
+
+
+def _scan_points(raycast, pose, **shapes):
+    r, amin, inc = raycast(pose, **shapes)
+    pts, valid = scan_to_map(r, amin, inc, pose)
+    return pts[valid]
+
+
+def test_sectors_follow_algorithm1_rounding():
+    n = 8
+    np.testing.assert_allclose(sector_centres(n)[:3], [0, math.pi / 4, math.pi / 2])
+    assert sector_of(0.0, n) == 0
+    assert sector_of(math.pi / 4 + 0.3, n) == 1
+    assert sector_of(-math.pi / 2, n) == 6
+    assert sector_of(math.pi, n) == sector_of(-math.pi, n) == 4
+
+
+def test_histogram_values_on_hand_made_points():
+    pts = np.array([[2.0, 0.0], [0.0, 1.0], [0.0, 0.5], [-1.0, -1.0], [5.0, 0.0]])
+    h = polar_histogram(pts, 8, distance_limit_m=3.0)
+    expected = np.zeros(8)
+    expected[0] = 1 / 4  # (2, 0); (5, 0) is beyond the distance limit
+    expected[2] = 1 / 1 + 1 / 0.25  # two points at bearing 90 deg
+    expected[5] = 1 / 2  # (-1, -1) at -135 deg
+    np.testing.assert_allclose(h, expected)
+
+
+def test_repulsion_added_at_neighbour_sector():
+    h0 = np.zeros(72)
+    nb = np.array([[1.0, 1.0], [0.0, -3.0]])  # at 45 deg inside d_safe; at -90 deg outside
+    h = add_repulsion(h0, nb, d_safe_m=1.6, gain=3.5)
+    k = sector_of(math.pi / 4, 72)
+    assert h[k] == pytest.approx(3.5 * (1.6 - math.sqrt(2)))
+    assert np.count_nonzero(h) == 1
+    assert np.all(h0 == 0)  # input untouched
+
+
+def test_binary_histogram_hysteresis():
+    cfg = VfhConfig(profile="tuned", num_sectors=4, threshold_low=3.0, threshold_high=8.0)
+    v = VfhStar(cfg, 0.25)
+    seq = [(10.0, True), (5.0, True), (2.0, False), (5.0, False), (8.5, True), (3.0, True)]
+    for value, blocked in seq:
+        b = v.update_binary(np.array([value, 0.0, 0.0, 0.0]))
+        assert bool(b[0]) is blocked, value
+        assert not b[1:].any()
+
+
+def test_enlargement_mask_half_width_and_gap():
+    n = 72  # 5 deg sectors
+    m = enlargement_mask(np.array([[1.0, 0.0]]), n, radius_m=0.35, distance_limit_m=3.0)
+    half = math.asin(0.35)  # 20.5 deg: sectors -20..20 deg
+    centres = sector_centres(n)
+    np.testing.assert_array_equal(m, np.abs(centres) < half)
+    assert m.sum() == 9
+    # a point inside the radius blocks the whole forward half-plane
+    m = enlargement_mask(np.array([[0.3, 0.0]]), n, radius_m=0.35, distance_limit_m=3.0)
+    assert m.sum() == 35 and m[0] and not m[36]
+    # wrap-around: a point behind paints both ends of the array
+    m = enlargement_mask(np.array([[-1.0, 0.0]]), n, radius_m=0.35, distance_limit_m=3.0)
+    np.testing.assert_array_equal(m, np.abs(wrap_angle(centres - math.pi)) < half)
+    # a gap: two posts 2 m ahead, 1.0 m apart -> the robot (0.7 m wide with margin) fits
+    posts = np.array([[2.0, 0.5], [2.0, -0.5]])
+    assert not enlargement_mask(posts, n, 0.35, 3.0)[0]
+    posts = np.array([[2.0, 0.3], [2.0, -0.3]])  # 0.6 m apart: it does not
+    assert enlargement_mask(posts, n, 0.35, 3.0)[0]
+
+
+def test_cost_j_selection():
+    n = 8
+    c = sector_centres(n)
+    free = np.ones(n, dtype=bool)
+    h = np.zeros(n)
+    # goal term dominates: the sector nearest the goal bearing
+    th, k = select_direction(h, free, theta_goal=1.7, theta_r=0.0, alpha=1, beta=5, gamma=0.1)
+    assert k == 2 and th == pytest.approx(c[2])
+    # turn term dominates: stay near the heading
+    _, k = select_direction(h, free, theta_goal=1.7, theta_r=-0.8, alpha=1, beta=0.1, gamma=5)
+    assert k == 7
+    # obstacle density: a dense but free goal sector loses against a clean neighbour sector
+    h[2] = 10.0
+    _, k = select_direction(h, free, theta_goal=math.pi / 2, theta_r=0.0, alpha=1, beta=5,
+                            gamma=0)
+    assert k in (1, 3)
+    # blocked sectors are never chosen; none free -> nan
+    free[:] = False
+    free[6] = True
+    _, k = select_direction(h, free, theta_goal=math.pi / 2, theta_r=0.0, alpha=1, beta=5,
+                            gamma=2)
+    assert k == 6
+    th, k = select_direction(h, np.zeros(n, bool), 0.0, 0.0, 1, 1, 1)
+    assert math.isnan(th) and k == -1
+
+
+def test_corridor_clearance_geometry():
+    pts = np.array([[1.0, 0.0], [0.6, 0.5], [-0.5, 0.0], [0.4, 0.2]])
+    # along +x, body r = 0.25, corridor half width 0.25: (1,0) -> 0.75; (0.4,0.2) -> 0.4-0.15
+    expected = 0.4 - math.sqrt(0.25**2 - 0.2**2)
+    assert corridor_clearance(pts, 0.0, 0.25, 0.25) == pytest.approx(expected)
+    assert corridor_clearance(pts[:1], 0.0, 0.25, 0.25) == pytest.approx(0.75)
+    assert corridor_clearance(pts, math.pi, 0.25, 0.25) == pytest.approx(0.25)
+    assert corridor_clearance(EMPTY, 0.0, 0.25, 0.25) == math.inf
+
+
+@pytest.mark.parametrize("profile", ["paper", "tuned"])
+def test_filter_passes_formation_command_when_clear(profile, raycast):
+    f = SafetyFilter(VfhConfig(profile=profile), ROBOT, CTL)
+    pose = np.array([5.0, 5.0, 0.3])
+    # far walls, neighbours abreast 2 m left and right (their bodies in the scan too)
+    nb = np.array([[5.0 - 2 * math.sin(0.3), 5.0 + 2 * math.cos(0.3)],
+                   [5.0 + 2 * math.sin(0.3), 5.0 - 2 * math.cos(0.3)]])
+    pts = _scan_points(raycast, pose, circles=[(*p, 0.25) for p in nb],
+                       boxes=[(0, 0, 10, 0.1), (0, 9.9, 10, 10), (0, 0, 0.1, 10), (9.9, 0, 10, 10)])
+    for v, w in [(0.3, 0.0), (0.6, 0.4), (0.45, -0.7), (0.0, 0.0)]:
+        out = f.step(pose, pts, nb, EMPTY, v, w, np.array([8.0, 6.0]))
+        assert out.mode == "formation"
+        assert (out.v, out.w) == (v, w)
+        assert out.min_clearance_m == pytest.approx(2.0 - 0.5, abs=0.02)
+
+
+@pytest.mark.parametrize("profile", ["paper", "tuned"])
+def test_wall_dead_ahead_never_driven_into(profile, raycast):
+    wall = (3.0, -5.0, 3.2, 5.0)
+    f = SafetyFilter(VfhConfig(profile=profile), ROBOT, CTL)
+    pose = np.array([0.0, 0.0, 0.0])
+    target = np.array([6.0, 0.0])  # behind the wall: the formation keeps pushing into it
+    modes = set()
+    for _ in range(200):
+        pts = _scan_points(raycast, pose, boxes=[wall])
+        v_cmd, w_cmd = 0.6, 0.0
+        out = f.step(pose, pts, EMPTY, EMPTY, v_cmd, w_cmd, target)
+        modes.add(out.mode)
+        gap_before = 3.0 - pose[0] - ROBOT.body_radius_m
+        if out.mode != "formation":
+            ahead = corridor_clearance(pts - pose[:2], pose[2], ROBOT.body_radius_m,
+                                       ROBOT.body_radius_m)
+            if ahead < f.cfg.stop_distance_m:
+                assert out.v <= 0.0
+        pose = unicycle_step(pose, out.v, out.w, 0.1)
+        assert 3.0 - pose[0] > ROBOT.body_radius_m, "touched the wall"
+        assert gap_before > 0
+    assert modes & {"avoid", "safe_stop"}
+
+
+def test_wall_too_close_is_safe_stop():
+    f = SafetyFilter(VfhConfig(profile="tuned"), ROBOT, CTL)
+    ys = np.linspace(-3, 3, 121)
+    wall = np.column_stack([np.full_like(ys, 0.5), ys])  # 0.25 m free travel < stop 0.35
+    out = f.step(np.zeros(3), wall, EMPTY, EMPTY, 0.5, 0.0, np.array([5.0, 0.0]))
+    assert out.mode == "safe_stop" and out.v == 0.0
+    assert out.forward_clearance_m == pytest.approx(0.25)
+    # unmapped points alone (not in points_map) still stop the robot
+    f.reset()
+    out = f.step(np.zeros(3), EMPTY, EMPTY, wall, 0.5, 0.0, np.array([5.0, 0.0]))
+    assert out.v == 0.0 and out.mode == "safe_stop"
+
+
+def test_slows_down_behind_close_neighbour():
+    f = SafetyFilter(VfhConfig(profile="tuned"), ROBOT, CTL)
+    target = np.array([5.0, 0.0])
+    # centres only (no scan points), straight ahead: gap = d - 2r
+    out = f.step(np.zeros(3), EMPTY, np.array([[1.2, 0.0]]), EMPTY, 0.5, 0.0, target)
+    gap = 1.2 - 0.5
+    expected = 0.5 * (gap - 0.35) / (0.9 - 0.35)
+    assert out.v == pytest.approx(expected)
+    out = f.step(np.zeros(3), EMPTY, np.array([[0.8, 0.0]]), EMPTY, 0.5, 0.0, target)
+    assert out.v == 0.0 and out.mode == "safe_stop"
+    out = f.step(np.zeros(3), EMPTY, np.array([[0.8, 1.5]]), EMPTY, 0.5, 0.0, target)
+    assert out.v == 0.5  # beside, not ahead
+
+
+def test_avoid_releases_with_hysteresis():
+    cfg = VfhConfig(profile="tuned")
+    f = SafetyFilter(cfg, ROBOT, CTL)
+    pose, target = np.zeros(3), np.array([5.0, 0.0])
+    post = lambda x: np.array([[x, 0.0]])  # noqa: E731
+    # free travel 1.0 >= avoid 0.9: formation; 0.8: avoid
+    assert f.step(pose, post(0.25 + 1.0), EMPTY, EMPTY, 0.5, 0.0, target).mode == "formation"
+    assert f.step(pose, post(0.25 + 0.8), EMPTY, EMPTY, 0.5, 0.0, target).mode == "avoid"
+    # back at 1.0, between avoid (0.9) and clear (1.2): stays in avoid
+    assert f.step(pose, post(0.25 + 1.0), EMPTY, EMPTY, 0.5, 0.0, target).mode == "avoid"
+    # at 1.3 >= clear 1.2: released, the command passes untouched
+    out = f.step(pose, post(0.25 + 1.3), EMPTY, EMPTY, 0.5, 0.0, target)
+    assert out.mode == "formation" and out.v == 0.5
+
+
+def test_dense_obstacle_sector_engages_avoid_but_repulsion_alone_does_not():
+    cfg = VfhConfig(profile="paper")  # d_safe 8.5 m: repulsion blocks every close neighbour
+    f = SafetyFilter(cfg, ROBOT, CTL)
+    pose, target = np.zeros(3), np.array([5.0, 0.0])
+    ahead = np.array([[2.0, 0.0]])  # a robot 2 m ahead (2 x 2 rectangle, rear agent)
+    out = f.step(pose, EMPTY, ahead, EMPTY, 0.3, 0.0, target)
+    assert f.last.blocked[0] and not f.last.obstacle_blocked[0]
+    assert out.mode == "formation" and out.v == 0.3
+    # a dense cluster 1.5 m ahead, beyond the avoid distance, blocks the sector by density alone
+    f = SafetyFilter(VfhConfig(profile="tuned"), ROBOT, CTL)
+    ys = np.linspace(-0.06, 0.06, 30)  # 30 x 1/1.5^2 = 13 > threshold_high 8
+    dense = np.column_stack([np.full_like(ys, 1.5), ys])
+    out = f.step(pose, dense, EMPTY, EMPTY, 0.3, 0.0, target)
+    assert out.forward_clearance_m > f.cfg.avoid_distance_m
+    assert f.last.obstacle_blocked[0] and out.mode == "avoid"
+
+
+def _box_distance(p, box):
+    cx, cy = np.clip(p[0], box[0], box[2]), np.clip(p[1], box[1], box[3])
+    return math.hypot(p[0] - cx, p[1] - cy)
+
+
+@pytest.mark.parametrize("profile", ["paper", "tuned"])
+@pytest.mark.parametrize("y0", [0.0, 0.4, -0.7])
+def test_closed_loop_around_box(profile, y0, raycast):
+    """A unicycle driven by a go-to-target command plus the filter passes a box on its way."""
+    box = (4.0, -1.0, 5.0, 1.0)
+    f = SafetyFilter(VfhConfig(profile=profile), ROBOT, CTL)
+    pose, target = np.array([0.0, y0, 0.0]), np.array([9.0, 0.0])
+    min_gap, reached = math.inf, False
+    modes = []
+    for _ in range(600):
+        pts = _scan_points(raycast, pose, boxes=[box])
+        bearing = math.atan2(target[1] - pose[1], target[0] - pose[0])
+        w_cmd = float(np.clip(1.5 * wrap_angle(bearing - pose[2]), -1.5, 1.5))
+        out = f.step(pose, pts, EMPTY, EMPTY, 0.5, w_cmd, target)
+        modes.append(out.mode)
+        pose = unicycle_step(pose, out.v, out.w, 0.1)
+        min_gap = min(min_gap, _box_distance(pose, box) - ROBOT.body_radius_m)
+        if np.hypot(*(pose[:2] - target)) < 0.3:
+            reached = True
+            break
+    assert min_gap > 0.0
+    assert reached
+    assert "avoid" in modes and modes[-1] == "formation"
