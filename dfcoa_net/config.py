@@ -109,9 +109,9 @@ class PlannerConfig(Strict):
     """
 
     method: Literal["classic", "improved"] = "improved"
-    alpha: Finite = -1.0
+    alpha: Finite = 0.0
     c2: PosFloat = 1.0
-    beta: NonNegFloat = 1.0
+    beta: NonNegFloat = 0.0
     c1: PosFloat = 1.0
     influence_radius_m: NonNegFloat = 2.0
     eps_m: PosFloat = 0.1
@@ -188,10 +188,13 @@ class VfhConfig(Strict):
     clear_distance_m: PosFloat = 1.2  # clearance that releases it (hysteresis)
     stop_distance_m: PosFloat = 0.35  # never drive forward into anything closer
     corridor_half_width_m: PosFloat = 0.35  # half width swept ahead when checking clearance
+    body_margin_m: NonNegFloat = 0.1  # added to the body radius for enlargement and the corridor
+    heading_gain_per_s: PosFloat = 2.0  # avoid mode: omega = gain * heading error
     # neighbour detection from the scan (no communication)
     unexplained_m: PosFloat = 0.25
     cluster_gap_m: PosFloat = 0.3
     robot_cluster_max_m: PosFloat = 0.8
+    min_cluster_beams: Annotated[int, Field(ge=1)] = 2
 
     @model_validator(mode="before")
     @classmethod
@@ -229,6 +232,9 @@ class MclConfig(Strict):
     kld_bin_m: PosFloat = 0.2
     kld_bin_rad: PosFloat = math.radians(10)
     sensor_range_max_m: PosFloat = 10.0
+    # split each map cell u x u before the distance transform: 1 is the paper's model (error
+    # floor ~5 cm at 0.1 m cells), 2 measured ~2.3 cm at the same update cost
+    likelihood_upsample: Annotated[int, Field(ge=1, le=4)] = 1
 
     @model_validator(mode="after")
     def _limits(self) -> MclConfig:

@@ -76,16 +76,18 @@ def run_mcl_bench(
     baseline_updates: int = 3,
     seed: int = 0,
     adaptive: bool = True,
+    upsample: int = 1,
 ) -> list[dict]:
     """One row per forced particle count: full-update and likelihood-only mean/p90 (ms),
     baseline (ms) and the speed-up of the vectorised likelihood over the baseline. With
     ``adaptive`` a last row runs the paper's limits [50, 5000] with KLD-sampling free (its
-    ``n_particles`` is the mean count over the timed updates)."""
+    ``n_particles`` is the mean count over the timed updates). ``upsample`` is passed to the
+    ``LikelihoodField``."""
     grid = bench_map()
     # a range limit beyond the map's diagonal, so all 120 subsampled beams are valid returns
     lidar = LidarConfig(num_beams=360, range_max_m=60.0)
     base_cfg = MclConfig(sensor_range_max_m=60.0)
-    field = LikelihoodField.from_config(grid, base_cfg, lidar)  # shared, as agents would
+    field = LikelihoodField(grid, base_cfg, upsample=upsample)  # shared, as agents would
     inc = lidar.fov_rad / lidar.num_beams
     n_ticks = warmup + updates
     # the straight drive along y = 2.5 m, 3 cm per tick (0.3 m/s at 10 Hz)
@@ -162,9 +164,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--baseline-updates", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-adaptive", action="store_true", help="skip the KLD-sampling row")
+    ap.add_argument("--upsample", type=int, default=1, help="likelihood-field cell split")
     a = ap.parse_args(argv)
     rows = run_mcl_bench(tuple(a.particles), a.updates, a.warmup, a.baseline_updates, a.seed,
-                         adaptive=not a.no_adaptive)
+                         adaptive=not a.no_adaptive, upsample=a.upsample)
     print(format_mcl_bench(rows))
 
 

@@ -30,7 +30,14 @@ from ..config import PlannerConfig
 from ..maps import OccupancyGrid, load_movingai_blocked, load_movingai_scen
 from ..planning import GridPlanner, WorldPlanner, path_length, snap_to_free, warmup
 
-DEFAULT_DATA_DIR = Path("/work/shared/data/movingai")
+
+def default_data_dir() -> Path:
+    """``shared/data/movingai`` beside the repository (as the tests find it), else /work."""
+    repo = Path(__file__).resolve().parents[2]
+    for cand in (repo.parent / "shared", repo.parent.parent / "shared", Path("/work/shared")):
+        if (cand / "data" / "movingai").is_dir():
+            return cand / "data" / "movingai"
+    return Path("/work/shared/data/movingai")
 
 
 @dataclass(frozen=True)
@@ -46,12 +53,25 @@ class BenchCase:
     resolution_m: float | None = None
 
 
-def _improved_params(cfg: PlannerConfig, resolution_m: float) -> dict:
+def scenario_case(name_or_path: str | Path) -> BenchCase:
+    """A ``BenchCase`` from a scenario file (or bundled name): its map, start -> goal and back,
+    at the leader's inflation and planning resolution."""
+    from ..config import load_scenario, resolve_scenario
+    from ..maps import grid_from_config
+
+    sc, base = load_scenario(resolve_scenario(name_or_path))
+    lc = sc.leader
+    s, g = tuple(sc.start), tuple(sc.goal)
+    return BenchCase(sc.name, grid_from_config(sc.map, base), [(s, g), (g, s)],
+                     lc.plan_inflation_m, lc.plan_resolution_m)
+
+
+def _improved_params(cfg: PlannerConfig) -> dict:
     return {
         "alpha": cfg.alpha, "c2": cfg.c2, "beta": cfg.beta, "c1": cfg.c1,
         "influence_radius_m": cfg.influence_radius_m, "eps_m": cfg.eps_m,
         "penalty_in_g": cfg.penalty_in_g, "los_early_exit": cfg.los_early_exit,
-        "shorten": cfg.shorten, "resolution_m": resolution_m,
+        "shorten": cfg.shorten,
     }
 
 
@@ -95,13 +115,13 @@ def run_plan_bench(
     planner: PlannerConfig | None = None,
     repeats: int = 3,
     use_pyastar: bool = True,
-    data_dir: str | Path = DEFAULT_DATA_DIR,
+    data_dir: str | Path | None = None,
 ) -> list[dict]:
     """One row per map: means over its queries. ``maps`` defaults to every ``*.map`` with a
     ``-random-1.scen`` in ``data_dir``; ``planner`` defaults to ``PlannerConfig()``."""
     cfg = planner or PlannerConfig()
     if maps is None:
-        maps = sorted(p for p in Path(data_dir).glob("*.map")
+        maps = sorted(p for p in Path(data_dir or default_data_dir()).glob("*.map")
                       if p.with_name(f"{p.stem}-random-1.scen").exists())
     cases = _movingai_cases(maps, rows_per_map) + [_scenario_case(c) for c in scenarios]
     pyastar2d = _pyastar() if use_pyastar else None
@@ -109,7 +129,7 @@ def run_plan_bench(
     out = []
     for name, kind, blocked, res, queries, optimal in cases:
         gp = GridPlanner(blocked, res)
-        params = _improved_params(cfg, res)
+        params = _improved_params(cfg)
         t0 = time.perf_counter()
         if cfg.beta > 0:
             gp.penalty_field(cfg.beta, cfg.c1, cfg.influence_radius_m / res, cfg.eps_m / res)
@@ -203,10 +223,14 @@ def format_plan_bench(rows: list[dict]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data-dir", default=str(DEFAULT_DATA_DIR))
+    ap.add_argument("--data-dir", default=None, help="MovingAI directory (default: "
+                    "shared/data/movingai beside the repository)")
     ap.add_argument("--rows", type=int, default=50, help=".scen rows per map (evenly spaced)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-pyastar", action="store_true")
+    ap.add_argument("--scenario", action="append", default=None,
+                    help="scenario file or bundled name (repeatable; default: scenario1, "
+                         "scenario2)")
     for name in ("alpha", "c2", "beta", "c1", "influence_radius_m", "eps_m"):
         ap.add_argument(f"--{name.replace('_', '-')}", type=float, default=None, dest=name)
     args = ap.parse_args(argv)
@@ -214,8 +238,10 @@ def main(argv: Sequence[str] | None = None) -> None:
                                                "influence_radius_m", "eps_m")
                  if getattr(args, k) is not None}
     cfg = PlannerConfig(**overrides)
-    rows = run_plan_bench(rows_per_map=args.rows, planner=cfg, repeats=args.repeats,
-                          use_pyastar=not args.no_pyastar, data_dir=args.data_dir)
+    scenarios = [scenario_case(s) for s in (args.scenario or ["scenario1", "scenario2"])]
+    rows = run_plan_bench(rows_per_map=args.rows, scenarios=scenarios, planner=cfg,
+                          repeats=args.repeats, use_pyastar=not args.no_pyastar,
+                          data_dir=args.data_dir)
     print(f"improved A*: {cfg.model_dump()}")
     print(format_plan_bench(rows))
 

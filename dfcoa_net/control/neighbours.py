@@ -51,7 +51,7 @@ def scan_to_map(ranges_m, angle_min_rad: float, angle_increment_rad: float,
 
 def detect_neighbours(ranges_m, angle_min_rad: float, angle_increment_rad: float, pose_est,
                       grid: OccupancyGrid, cfg: VfhConfig, body_radius_m: float, *,
-                      min_cluster_beams: int = 2, fit_iterations: int = 3) -> Detections:
+                      fit_iterations: int = 3) -> Detections:
     """Neighbours, unknown obstacle points and all endpoints from one scan (see module doc)."""
     pose = np.asarray(pose_est, dtype=float)
     r = np.asarray(ranges_m, dtype=float)
@@ -95,7 +95,7 @@ def detect_neighbours(ranges_m, angle_min_rad: float, angle_increment_rad: float
     d_first = np.hypot(*(cp - first[label]).T)
     d_last = np.hypot(*(cp - last[label]).T)
     extent = np.maximum(np.maximum.reduceat(d_first, starts), np.maximum.reduceat(d_last, starts))
-    is_robot = (extent <= cfg.robot_cluster_max_m) & (counts >= min_cluster_beams)
+    is_robot = (extent <= cfg.robot_cluster_max_m) & (counts >= cfg.min_cluster_beams)
 
     unknown = cp[~is_robot[label]]
     if not is_robot.any():

@@ -203,18 +203,25 @@ class SafetyFilter:
 
     Modes: ``formation`` passes the command through untouched (only the inter-robot slow-down
     may reduce v); ``avoid`` steers to theta* with w = k wrap(theta* - theta) (saturated) and
-    v = v_cmd * clip((s - stop) / (avoid - stop), 0, 1) * max(0, cos(theta* - theta)), s being
-    the body's free travel along its heading; ``safe_stop``: the free travel along the direction
-    of motion is under ``stop_distance_m`` (or a neighbour is that close ahead), so v = 0; the
-    robot may still rotate in place toward theta*.
+    v = min(|P_dot|, v_max) * max(0, cos(theta* - theta)) * clip((s - stop) / (avoid - stop), 0, 1),
+    where |P_dot| = hypot(v_cmd, d w_cmd) is the speed the law asks of its tracking point and s the
+    body's free travel along its heading; ``safe_stop``: the free travel along the direction of
+    motion is under ``stop_distance_m`` (or a neighbour is that close ahead), so v = 0; the robot
+    may still rotate in place toward theta*.
 
     The formation command's direction of travel is the direction in which it moves the tracking
     point, theta_f = theta + atan2(d w, v) (the law's own geometry). The forward clearance is the
     free travel, along theta_f and along the heading, of the body inside a corridor of half width
-    max(``corridor_half_width_m``, r + margin) about the centre line. ``avoid`` engages (only
-    while the command drives forward) when the obstacle histogram blocks theta_f's sector or the
-    clearance drops under ``avoid_distance_m``; it releases when that sector is free again and the
-    clearance reaches ``clear_distance_m`` (hysteresis), or when the command stops driving forward.
+    max(``corridor_half_width_m``, r + margin) about the centre line.
+
+    * engage ``avoid`` (only while the command drives forward, v_cmd > 0) when the obstacle
+      histogram (scan density, no repulsion) blocks theta_f's sector or the clearance drops under
+      ``avoid_distance_m``;
+    * release when that sector is free again, the clearance reaches ``clear_distance_m``
+      (hysteresis) and theta_f is not in the enlargement mask of the static points (the scan
+      minus detected neighbours' bodies) - i.e. the formation's own direction no longer leads
+      into the obstacle within the VFH window - and the command drives forward again (one that
+      only turns in place keeps the manoeuvre going), or at once when the command stands still.
 
     The corridor is measured from the centre line, as ``VfhConfig`` describes it, not widened by
     the body radius: with 0.35 + 0.25 m a wall running parallel 0.55 m away (where slot squeezing
@@ -222,8 +229,9 @@ class SafetyFilter:
     """
 
     def __init__(self, vfh_cfg: VfhConfig, robot_cfg: RobotConfig,
-                 controller_cfg: ControllerConfig, *, margin_m: float = 0.1,
-                 heading_gain_per_s: float = 2.0):
+                 controller_cfg: ControllerConfig):
+        margin_m = vfh_cfg.body_margin_m
+        heading_gain_per_s = vfh_cfg.heading_gain_per_s
         self.cfg = vfh_cfg
         self.r_m = robot_cfg.body_radius_m
         self.ctl = controller_cfg
@@ -239,6 +247,14 @@ class SafetyFilter:
     def reset(self) -> None:
         self.vfh.reset()
         self.avoiding = False
+
+    def _static_mask(self, rel_all: np.ndarray, rel_nb: np.ndarray) -> np.ndarray:
+        """Enlargement mask of the points that do not lie on a detected neighbour's body."""
+        if len(rel_nb) and len(rel_all):
+            d2 = ((rel_all[:, None, :] - rel_nb[None, :, :]) ** 2).sum(axis=-1)
+            rel_all = rel_all[~(d2 < (self.r_m + self.cfg.unexplained_m) ** 2).any(axis=1)]
+        return enlargement_mask(rel_all, self.cfg.num_sectors, self.vfh.radius_m,
+                                self.cfg.distance_limit_m)
 
     def step(self, pose_est, points_map, neighbours, unknown_points, v_cmd: float, w_cmd: float,
              target_xy) -> FilterOutput:
@@ -264,16 +280,22 @@ class SafetyFilter:
         d_all = np.hypot(rel_all[:, 0], rel_all[:, 1])
         near = rel_all[d_all < self._near_m]
         hw = self.half_width_m
-        theta_form = wrap_angle(th + math.atan2(self.ctl.tracking_offset_m * w_cmd, v_cmd))
-        moving = v_cmd > 1e-3
+        d_tp = self.ctl.tracking_offset_m
+        theta_form = wrap_angle(th + math.atan2(d_tp * w_cmd, v_cmd))
+        p_speed = math.hypot(v_cmd, d_tp * w_cmd)  # speed the law asks of the tracking point
         c_clear = min(corridor_clearance(near, theta_form, hw, r),
                       corridor_clearance(near, th, hw, r))
         k_form = sector_of(theta_form, n)
-        if not moving:
-            self.avoiding = False
-        elif not self.avoiding:
-            self.avoiding = bool(res.obstacle_blocked[k_form]) or c_clear < c.avoid_distance_m
-        elif not res.obstacle_blocked[k_form] and c_clear >= c.clear_distance_m:
+        if not self.avoiding:
+            # only a command that drives forward can run into something
+            self.avoiding = v_cmd > 1e-3 and (bool(res.obstacle_blocked[k_form])
+                                              or c_clear < c.avoid_distance_m)
+        elif p_speed < 1e-3:
+            self.avoiding = False  # the formation wants to stand still: nothing to avoid
+        elif (v_cmd > 1e-3 and not res.obstacle_blocked[k_form]
+              and c_clear >= c.clear_distance_m
+              and not self._static_mask(rel_all, rel_nb)[k_form]):
+            # a command that only turns in place has no direction of travel to hand back to
             self.avoiding = False
 
         theta_star = res.theta_star
@@ -285,7 +307,7 @@ class SafetyFilter:
             err = wrap_angle(theta_star - th)
             w = float(np.clip(self.heading_gain_per_s * err, -self.ctl.max_angular_speed_radps,
                               self.ctl.max_angular_speed_radps))
-            v = (min(v_cmd, self.ctl.max_speed_mps) * max(0.0, math.cos(err))
+            v = (min(p_speed, self.ctl.max_speed_mps) * max(0.0, math.cos(err))
                  * _ramp(s_head, c.stop_distance_m, c.avoid_distance_m))
             if not math.isfinite(res.theta_star):
                 v = 0.0

@@ -100,7 +100,7 @@ def _compose_relative(est: np.ndarray, odom_ref: np.ndarray, odom: np.ndarray) -
 class Mcl:
     """Particle filter for one robot; see the module docstring for one step's semantics.
 
-    ``field_or_grid``: a shared ``LikelihoodField`` (must match ``cfg``/``lidar``) or an
+    ``field_or_grid``: a shared ``LikelihoodField`` (built from the same ``cfg``) or an
     ``OccupancyGrid`` to build a private one from. ``initial_cov``: (3,) variances or (3, 3);
     default ``diag(cfg.initial_cov_diag)`` (MATLAB's InitialCovariance holds variances).
     All randomness comes from ``rng``.
@@ -116,12 +116,12 @@ class Mcl:
         initial_cov=None,
     ) -> None:
         if isinstance(field_or_grid, OccupancyGrid):
-            field = LikelihoodField.from_config(field_or_grid, cfg, lidar)
+            field = LikelihoodField(field_or_grid, cfg)
         elif isinstance(field_or_grid, LikelihoodField):
             field = field_or_grid
-            if not field.matches(cfg, lidar):
+            if not field.matches(cfg):
                 raise ValueError("the shared LikelihoodField was built with other sensor-model "
-                                 "parameters than this MclConfig/LidarConfig")
+                                 "parameters than this MclConfig")
         else:
             raise TypeError("field_or_grid must be a LikelihoodField or an OccupancyGrid")
         self.field = field

@@ -10,9 +10,10 @@ orientation does not matter here (the world wrapper in ``world.py`` handles map 
 - classic: 8-connected, straight 1, diagonal sqrt(2), no corner cutting, octile heuristic;
   exactly optimal.
 - improved: f = g + h (1 - (alpha/c2)(R - r)/R) + o, early exit once the expanded node sees the
-  goal, diagonals preferred on ties, line-of-sight pruning of the result. alpha is signed; a
-  negative alpha raises the heuristic weight above 1 towards the goal (Pohl-style dynamic
-  weighting), which is what yields fewer expansions.
+  goal, diagonals preferred on ties, line-of-sight pruning of the result. alpha is signed: a
+  negative alpha raises the heuristic weight above 1 towards the goal. Measured (see
+  ``dfcoa_net.bench.plan``): only a small negative alpha ever saves nodes, and only on maze-like
+  maps; a positive alpha always costs nodes; most of the saving comes from the early exit.
 """
 
 from __future__ import annotations
@@ -30,14 +31,11 @@ from .penalty import obstacle_penalty
 
 Cell = tuple[int, int]
 
-# Sample spacing (cells) when measuring a path's clearance along its segments.
-_CLEARANCE_STEP_CELLS = 0.25
-
 _IMPROVED_KEYS = frozenset({
     "alpha", "c2", "beta", "c1", "influence_radius_cells", "influence_radius_m", "eps_cells",
-    "eps_m", "penalty_in_g", "los_early_exit", "shorten", "resolution_m", "penalty",
+    "eps_m", "penalty_in_g", "los_early_exit", "shorten", "penalty",
 })
-_CLASSIC_KEYS = frozenset({"shorten", "resolution_m"})
+_CLASSIC_KEYS = frozenset({"shorten"})
 
 
 @dataclass(frozen=True)
@@ -72,7 +70,7 @@ class GridPlanner:
             raise ValueError("blocked must be a non-empty 2-D array indexed [row, col]")
         if not (resolution_m > 0 and math.isfinite(resolution_m)):
             raise ValueError("resolution_m must be a positive finite number")
-        self.blocked = np.ascontiguousarray(b, dtype=bool)
+        self.blocked = np.array(b, dtype=bool)  # a private copy: the caches depend on it
         self.blocked.setflags(write=False)
         self.resolution_m = float(resolution_m)
         self.rows, self.cols = self.blocked.shape
@@ -90,7 +88,9 @@ class GridPlanner:
                       eps_cells: float) -> np.ndarray:
         """o(n) on the grid (unpadded, [row, col], cell-cost units); cached per parameter set."""
         flat = self._penalty_cached(beta, c1, influence_radius_cells, eps_cells)
-        return flat.reshape(self.rows + 2, self.width)[1:-1, 1:-1]
+        view = flat.reshape(self.rows + 2, self.width)[1:-1, 1:-1]
+        view.setflags(write=False)  # the cached array itself stays writable: one numba type
+        return view
 
     def _penalty_cached(self, beta: float, c1: float, influence_radius_cells: float,
                         eps_cells: float) -> np.ndarray:
@@ -98,9 +98,7 @@ class GridPlanner:
         if key not in self._penalties:
             o = obstacle_penalty(self.blocked, beta, c1, influence_radius_cells, eps_cells,
                                  self.resolution_m)
-            flat = np.pad(o, 1).ravel()
-            flat.setflags(write=False)
-            self._penalties[key] = flat
+            self._penalties[key] = np.pad(o, 1).ravel()
         return self._penalties[key]
 
     def _penalty_flat(self, params: dict) -> np.ndarray:
@@ -116,10 +114,10 @@ class GridPlanner:
         return self._penalty_cached(params["beta"], params["c1"],
                                     params["influence_radius_cells"], params["eps_cells"])
 
-    def clearance(self, path: list[Cell] | np.ndarray) -> float:
+    def clearance(self, path: list[Cell] | np.ndarray, step_cells: float = 0.25) -> float:
         """Minimum distance (cells) from the polyline ``path`` to a blocked cell centre.
 
-        Sampled every quarter cell along each segment; the map border counts as blocked. Each
+        Sampled every ``step_cells`` along each segment; the map border counts as blocked. Each
         sample is compared with the nearest blocked cells (feature transform) of the 3x3 cells
         around it, which is exact to a small fraction of a cell.
         """
@@ -129,7 +127,7 @@ class GridPlanner:
         if self._features is None:
             self._features = ndimage.distance_transform_edt(
                 self._free_pad, return_distances=False, return_indices=True).astype(np.float64)
-        pts = sample_polyline(p, _CLEARANCE_STEP_CELLS) + 1.0  # padded frame (col, row)
+        pts = sample_polyline(p, step_cells) + 1.0  # padded frame (col, row)
         return float(kernels.nearest_feature_distance(pts, self._features[0],
                                                       self._features[1]))
 
@@ -203,7 +201,7 @@ def _check_keys(params: dict, allowed: frozenset, method: str) -> None:
 def improved_params(params: dict, resolution_m: float = 1.0) -> dict:
     """Resolve improved-A* parameters: PlannerConfig defaults, metres converted to cells."""
     d = PlannerConfig()
-    res = float(params.get("resolution_m", resolution_m))
+    res = float(resolution_m)
     out = {
         "alpha": float(params.get("alpha", d.alpha)),
         "c2": float(params.get("c2", d.c2)),
@@ -246,15 +244,16 @@ def plan(blocked: np.ndarray, start: Cell, goal: Cell, method: str = "classic",
     ``method="improved"``: keyword parameters mirror ``PlannerConfig`` (its values are the
     defaults): ``alpha``, ``c2``, ``beta``, ``c1``, ``influence_radius_cells`` or
     ``influence_radius_m``, ``eps_cells`` or ``eps_m``, ``penalty_in_g``, ``los_early_exit``,
-    ``shorten``; ``resolution_m`` (default 1) converts the metre values; ``penalty`` passes a
+    ``shorten``; ``resolution_m`` (default 1; a ``GridPlanner`` argument) converts the metre
+    values and sets the units of o(n) (see ``penalty.py``); ``penalty`` passes a
     precomputed o(n) field (``GridPlanner.penalty_field``). For many plans on one grid use a
     ``GridPlanner``, which caches the field.
 
     Unreachable goal: ``found=False`` and an empty path. A start or goal that is blocked, out of
     range or malformed raises ``ValueError``.
     """
-    return GridPlanner(blocked, params.get("resolution_m", 1.0)).plan(start, goal, method,
-                                                                      **params)
+    resolution_m = params.pop("resolution_m", 1.0)
+    return GridPlanner(blocked, resolution_m).plan(start, goal, method, **params)
 
 
 def warmup() -> None:
@@ -263,5 +262,8 @@ def warmup() -> None:
     b[1, 2] = True
     gp = GridPlanner(b)
     gp.plan((0, 0), (4, 3), "classic", shorten=True)
-    gp.plan((0, 0), (4, 3), "improved")
+    gp.plan((0, 0), (4, 3), "improved", beta=0.0)
+    gp.plan((0, 0), (4, 3), "improved", beta=1.0, penalty_in_g=True)
+    gp.plan((0, 0), (4, 3), "improved", penalty=np.zeros(b.shape))
     gp.path_visible([(0, 0), (4, 3)])
+    gp.visible((0, 0), (4, 3))

@@ -172,7 +172,10 @@ def astar(free, moves, width, start, goal, alpha_over_c2, penalty, penalty_in_g,
     g = np.full(n_nodes, np.inf)
     closed = np.zeros(n_nodes, dtype=np.uint8)
     parent = np.empty(n_nodes, dtype=np.int32)
-    # Without reopening, each expansion pushes at most 8 entries, so 8 per node bounds the heap.
+    # Lazy deletion keeps duplicates in the heap. Without reopening each expansion pushes at
+    # most 8 entries, so 8 per node bounds it; np.empty only reserves the memory, a plan touches
+    # the few pages it uses. (Growing the heap inside the loop instead halves the loop's speed:
+    # arrays reassigned in the loop defeat numba's optimisations.)
     cap = 8 * n_nodes + 1
     hk = np.empty(cap, dtype=np.float64)
     hn = np.empty(cap, dtype=np.int32)

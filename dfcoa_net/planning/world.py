@@ -40,23 +40,34 @@ class WorldPlan:
 
 
 def coarsen(grid: OccupancyGrid, resolution_m: float | None) -> OccupancyGrid:
-    """Resample to about ``resolution_m`` (an integer number k of fine cells per coarse cell).
+    """Resample to cells of ``resolution_m`` (None, or not coarser than the map: unchanged).
 
-    A coarse cell is blocked when any fine cell inside it is; cells that would reach past the
-    map edge count the missing part as blocked (outside the map is not drivable).
+    A coarse cell is blocked when any fine cell overlapping it is blocked; a coarse cell that
+    reaches past the map edge counts the missing part as blocked (outside is not drivable). The
+    factor need not be an integer (0.25 m cells on a 0.1 m map overlap fine cells partly).
     """
-    if resolution_m is None:
+    if resolution_m is None or resolution_m <= grid.resolution_m * (1 + 1e-9):
         return grid
-    k = max(1, int(round(resolution_m / grid.resolution_m)))
-    if k == 1:
-        return grid
-    rows = -(-grid.rows // k) * k
-    cols = -(-grid.cols // k) * k
-    padded = np.ones((rows, cols), dtype=bool)
-    padded[: grid.rows, : grid.cols] = grid.blocked
-    coarse = padded.reshape(rows // k, k, cols // k, k).any(axis=(1, 3))
-    return OccupancyGrid(coarse, grid.resolution_m * k, grid.origin_xy,
-                         source=f"{grid.source}+coarsen(x{k})")
+    ratio = resolution_m / grid.resolution_m
+    rows = int(math.ceil(grid.rows / ratio - 1e-9))
+    cols = int(math.ceil(grid.cols / ratio - 1e-9))
+    blocked = grid.blocked
+    for axis, n_out, n_in in ((0, rows, grid.rows), (1, cols, grid.cols)):
+        edges = np.arange(n_out + 1) * ratio
+        lo = np.floor(edges[:-1] + 1e-9).astype(np.int64)  # first fine index overlapped
+        hi = np.ceil(edges[1:] - 1e-9).astype(np.int64)  # one past the last
+        outside = hi > n_in
+        hi = np.minimum(hi, n_in)
+        # any() over overlapping index ranges via a cumulative count along the axis
+        cs = np.concatenate([np.zeros_like(np.take(blocked, [0], axis=axis), dtype=np.int64),
+                             np.cumsum(blocked, axis=axis, dtype=np.int64)], axis=axis)
+        blocked = (np.take(cs, hi, axis=axis) - np.take(cs, lo, axis=axis)) > 0
+        if outside.any():
+            idx = [slice(None)] * 2
+            idx[axis] = outside
+            blocked[tuple(idx)] = True
+    return OccupancyGrid(blocked, resolution_m, grid.origin_xy,
+                         source=f"{grid.source}+coarsen({resolution_m:g} m)")
 
 
 def snap_to_free(grid: OccupancyGrid, xy, radius_m: float, what: str) -> tuple[Cell, bool]:
@@ -88,8 +99,9 @@ def snap_to_free(grid: OccupancyGrid, xy, radius_m: float, what: str) -> tuple[C
 
 
 class WorldPlanner:
-    """One map prepared for planning: inflated by ``inflation_m``, coarsened to
-    ``resolution_m`` (None: keep the map's resolution). Reuse it for replans on the same map."""
+    """One map prepared for planning: inflated by ``inflation_m`` (at the map's resolution),
+    then coarsened to ``resolution_m`` (None, or finer than the map: the map's resolution).
+    Reuse it for replans on the same map."""
 
     def __init__(self, grid: OccupancyGrid, inflation_m: float, resolution_m: float | None):
         if inflation_m < 0 or not math.isfinite(inflation_m):

@@ -69,7 +69,7 @@ def test_desired_slots_rotate_with_the_leader():
 
 
 def test_hand_case_formation_velocity_and_pair_figures():
-    m = compute_metrics(hand_run(), MetricsConfig(fste_window_s=2.0))
+    m = compute_metrics(hand_run(), MetricsConfig(fste_window_s=2.0, risk_lambda1=1.0))
     approx = lambda x: pytest.approx(x, abs=1e-9)  # noqa: E731
     assert m["fce_rms_m"] == approx(math.sqrt(0.25 / 3))  # E_c = 0, .5, 0
     assert m["fce_mean_m"] == approx(0.5 / 3)
@@ -97,7 +97,7 @@ def test_hand_case_formation_velocity_and_pair_figures():
 
 
 def test_series_match_the_hand_case():
-    s = metric_series(hand_run(), MetricsConfig(fste_window_s=2.0))
+    s = metric_series(hand_run(), MetricsConfig(fste_window_s=2.0, risk_lambda1=1.0))
     np.testing.assert_allclose(s["e_c"], [0, 0.5, 0], atol=1e-12)
     np.testing.assert_allclose(s["e_s"], [0, 0, 1], atol=1e-12)
     np.testing.assert_allclose(s["fste"], [0, 0.25, 0.25], atol=1e-12)
@@ -182,8 +182,9 @@ def test_per_tick_counts_are_windowed_scalar_counts_passed_through():
 def test_risk_normalisation_ordered_pairs():
     """Choice: Eq. (11) sums ordered pairs i != j, so one pair counts twice.
 
-    One pair at 0.5 m: R = 2/0.25 = 8, R d_crit^2 = 2 -> saturates at 1. At sqrt(2)*0.5 m the
-    pair scores exactly 1; at 1 m, 2/1 * .25 = 0.5; at 2 m, 2/4 * .25 = 0.125.
+    With lambda1 = 1: one pair at 0.5 m: R = 2/0.25 = 8, R d_crit^2 = 2 -> saturates at 1. At
+    sqrt(2)*0.5 m the pair scores exactly 1; at 1 m, 2/1 * .25 = 0.5; at 2 m, 2/4 * .25 = 0.125.
+    (The default lambda1 = 0.5 halves these: see the test below.)
     """
     d = np.array([0.5, math.sqrt(2) * 0.5, 1.0, 2.0])
     xy = np.zeros((4, 2, 2))
@@ -194,7 +195,8 @@ def test_risk_normalisation_ordered_pairs():
     run = hand_run(t_s=np.arange(4.0), poses=_poses(xy), twists=np.zeros((4, 2, 2)),
                    alive=np.ones((4, 2), dtype=bool), vl_pose=np.zeros((4, 3)),
                    vl_twist=np.zeros((4, 2)))
-    np.testing.assert_allclose(metric_series(run)["risk_n"], [1.0, 1.0, 0.5, 0.125])
+    cfg1 = MetricsConfig(risk_lambda1=1.0)
+    np.testing.assert_allclose(metric_series(run, cfg1)["risk_n"], [1.0, 1.0, 0.5, 0.125])
     # a dead partner contributes nothing
     alive = np.ones((4, 2), dtype=bool)
     alive[:, 1] = False
@@ -354,7 +356,7 @@ def test_empty_window_and_bad_shapes():
 
 def test_free_map_and_no_live_robot_with_a_grid():
     free = OccupancyGrid(np.zeros((10, 10), dtype=bool), 1.0, (-5.0, -5.0))
-    m = compute_metrics(hand_run(), grid=free)
+    m = compute_metrics(hand_run(), MetricsConfig(risk_lambda1=1.0), grid=free)
     # nearest to an edge: (0, +-2) at tick 2, 3 m from y = +-5
     assert m["min_obstacle_clearance_m"] == pytest.approx(3.0)
     assert m["risk_max"] == pytest.approx(0.125)  # pairs only
@@ -362,3 +364,13 @@ def test_free_map_and_no_live_robot_with_a_grid():
     assert dead["risk_mean"] == 0.0 and dead["min_obstacle_clearance_m"] is None
     assert dead["fce_rms_m"] is None and dead["stability_pct"] is None
     json.dumps(dead, allow_nan=False)
+
+
+def test_default_lambda1_scores_one_pair_at_d_crit_as_one():
+    """DESIGN.md section 7: one pair at d_crit = 0.5 m scores exactly 1 (ordered pairs, 0.5 each)."""
+    xy = np.array([[[0.0, 0.0], [0.5, 0.0]], [[0.0, 0.0], [1.0, 0.0]]])
+    run = RunArrays(t_s=np.arange(2.0), poses=_poses(xy), twists=np.zeros((2, 2, 2)),
+                    alive=np.ones((2, 2), dtype=bool), vl_pose=np.zeros((2, 3)),
+                    vl_twist=np.zeros((2, 2)), slots_xy=np.zeros((2, 2)))
+    s = metric_series(run, MetricsConfig())
+    np.testing.assert_allclose(s["risk_n"], [1.0, 0.25])

@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 
 from dfcoa_net.config import VfhConfig
 from dfcoa_net.control.neighbours import detect_neighbours, scan_to_map
@@ -99,3 +101,19 @@ def test_empty_and_all_invalid(grid):
         det = detect_neighbours(r, -math.pi, 2 * math.pi / 360, pose, grid, CFG, R)
         assert det.neighbours.shape == (0, 2) and det.unknown_points.shape == (0, 2)
         assert det.points_map.shape == (0, 2)
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(dist=st.floats(0.6, 4.0), bearing=st.floats(-math.pi, math.pi),
+       heading=st.floats(-math.pi, math.pi))
+def test_single_robot_anywhere_is_found(grid, raycast, dist, bearing, heading):
+    pose = np.array([3.0, 5.0, heading])
+    centre = pose[:2] + dist * np.array([math.cos(bearing), math.sin(bearing)])
+    # in the sensor's room (west of the inner wall), not touching any wall
+    assume(centre[0] < 6.0 - R - 0.3 and grid.distance_at(centre) > R + 0.3)
+    r, amin, inc = raycast(pose, circles=[(*centre, R)], boxes=WALLS)
+    det = detect_neighbours(r, amin, inc, pose, grid, CFG, R)
+    assert det.neighbours.shape == (1, 2)
+    assert np.linalg.norm(det.neighbours[0] - centre) < 0.1
+    assert len(det.unknown_points) == 0

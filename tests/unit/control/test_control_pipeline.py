@@ -42,7 +42,7 @@ def test_rectangle_formation_passes_box(profile, with_box, raycast):
     filters = [SafetyFilter(vfh, robot, ctl) for _ in range(4)]
     modes, err_hist = [], []
     min_inter, min_box = math.inf, math.inf
-    for k in range(520):
+    for k in range(620):
         tw = np.array([0.3, 0.15 if 340 <= k < 380 else 0.0])  # straight, a turn, straight
         cmds = []
         for i in range(4):

@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dfcoa_net.config import ControllerConfig, RobotConfig, VfhConfig
 from dfcoa_net.control.law import unicycle_step
@@ -204,9 +206,21 @@ def test_avoid_releases_with_hysteresis():
     assert f.step(pose, post(0.25 + 0.8), EMPTY, EMPTY, 0.5, 0.0, target).mode == "avoid"
     # back at 1.0, between avoid (0.9) and clear (1.2): stays in avoid
     assert f.step(pose, post(0.25 + 1.0), EMPTY, EMPTY, 0.5, 0.0, target).mode == "avoid"
-    # at 1.3 >= clear 1.2: released, the command passes untouched
-    out = f.step(pose, post(0.25 + 1.3), EMPTY, EMPTY, 0.5, 0.0, target)
+    # at 1.3 >= clear 1.2 but still dead ahead: the formation direction still leads into it
+    # (enlargement mask over the VFH window), so avoidance holds
+    assert f.step(pose, post(0.25 + 1.3), EMPTY, EMPTY, 0.5, 0.0, target).mode == "avoid"
+    # off the formation's path: released, the command passes untouched
+    out = f.step(pose, np.array([[1.55, 0.8]]), EMPTY, EMPTY, 0.5, 0.0, target)
     assert out.mode == "formation" and out.v == 0.5
+    # a detected neighbour dead ahead does not hold avoidance (its points are not static)
+    f.step(pose, post(0.25 + 0.8), EMPTY, EMPTY, 0.5, 0.0, target)
+    assert f.avoiding
+    body = np.array([[1.6, 0.0], [1.62, 0.1], [1.62, -0.1]])  # a robot's near side
+    out = f.step(pose, body, np.array([[1.85, 0.0]]), EMPTY, 0.5, 0.0, target)
+    assert out.mode == "formation"
+    # the formation command standing still releases at once
+    f.step(pose, post(0.25 + 0.8), EMPTY, EMPTY, 0.5, 0.0, target)
+    assert f.step(pose, post(0.25 + 0.8), EMPTY, EMPTY, 0.0, 0.0, target).mode == "formation"
 
 
 def test_dense_obstacle_sector_engages_avoid_but_repulsion_alone_does_not():
@@ -254,3 +268,23 @@ def test_closed_loop_around_box(profile, y0, raycast):
     assert min_gap > 0.0
     assert reached
     assert "avoid" in modes and modes[-1] == "formation"
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.0, 0.6), st.floats(-1.5, 1.5),
+       st.sampled_from(["paper", "tuned"]))
+def test_never_forward_into_close_obstacle(seed, v_cmd, w_cmd, profile):
+    rng = np.random.default_rng(seed)
+    f = SafetyFilter(VfhConfig(profile=profile), ROBOT, CTL)
+    pts = rng.uniform(-2.0, 2.0, (rng.integers(1, 200), 2))
+    pts = pts[np.hypot(pts[:, 0], pts[:, 1]) > ROBOT.body_radius_m]  # nothing inside the body
+    nb = rng.uniform(-2.0, 2.0, (rng.integers(0, 3), 2))
+    pose = np.array([0.0, 0.0, rng.uniform(-math.pi, math.pi)])
+    for _ in range(3):  # a few ticks so the hysteresis state is exercised
+        out = f.step(pose, pts, nb, EMPTY, v_cmd, w_cmd, rng.uniform(-5, 5, 2))
+        ahead = corridor_clearance(pts, pose[2], ROBOT.body_radius_m, ROBOT.body_radius_m)
+        if ahead < f.cfg.stop_distance_m:
+            assert out.v <= 0.0
+        assert 0.0 <= out.v <= CTL.max_speed_mps + 1e-12
+        assert abs(out.w) <= CTL.max_angular_speed_radps + 1e-12
+        assert out.mode in ("formation", "avoid", "safe_stop")

@@ -10,13 +10,13 @@ from dfcoa_net.bench.mcl import (
     naive_log_likelihood,
     run_mcl_bench,
 )
-from dfcoa_net.config import LidarConfig, MclConfig
+from dfcoa_net.config import MclConfig
 from dfcoa_net.localization import LikelihoodField
 
 
 def test_baseline_agrees_with_the_vectorised_field():
-    grid, cfg, lidar = bench_map(), MclConfig(), LidarConfig()
-    field = LikelihoodField.from_config(grid, cfg, lidar)
+    grid, cfg = bench_map(), MclConfig()
+    field = LikelihoodField(grid, cfg)
     rng = np.random.default_rng(0)
     poses = np.column_stack([rng.uniform(-1, 36, 40), rng.uniform(-1, 36, 40),
                              rng.uniform(-math.pi, math.pi, 40)])

@@ -27,8 +27,8 @@ def grid():
 
 @pytest.fixture
 def field(grid):
-    return LikelihoodField(grid, sigma_m=SIGMA, max_distance_m=DMAX, z_hit=ZH, z_rand=ZR,
-                           range_max_m=RMAX)
+    return LikelihoodField.from_params(grid, sigma_m=SIGMA, max_distance_m=DMAX, z_hit=ZH,
+                                       z_rand=ZR, range_max_m=RMAX)
 
 
 def centre(col, row):
@@ -63,14 +63,14 @@ def test_zero_random_weight_stays_finite():
     blocked = np.zeros((200, 200), dtype=bool)
     blocked[100, 100] = True
     g = OccupancyGrid(blocked, 0.1)
-    f = LikelihoodField(g, sigma_m=0.01, max_distance_m=3.5, z_hit=1.0, z_rand=0.0,
+    f = LikelihoodField.from_params(g, sigma_m=0.01, max_distance_m=3.5, z_hit=1.0, z_rand=0.0,
                         range_max_m=10.0)
     log_peak = -math.log(0.01 * math.sqrt(2 * math.pi))
     assert f.log_prob_at(np.array([10.05, 10.05])) == pytest.approx(log_peak, rel=1e-6)
     far = f.log_prob_at(np.array([10.05, 14.55]))  # clamped 3.5 m = 350 sigma: no underflow
     assert far == pytest.approx(log_peak - 0.5 * 350.0**2, rel=1e-6)
     with pytest.raises(ValueError):
-        LikelihoodField(g, sigma_m=0.1, max_distance_m=3.5, z_hit=0.0, z_rand=0.0,
+        LikelihoodField.from_params(g, sigma_m=0.1, max_distance_m=3.5, z_hit=0.0, z_rand=0.0,
                         range_max_m=10.0)
 
 
@@ -111,9 +111,25 @@ def test_random_poses_agree_with_per_point_lookup(field):
 
 
 def test_config_wiring_and_matching(grid):
-    cfg, lidar = MclConfig(), LidarConfig(range_max_m=8.0)
-    f = LikelihoodField.from_config(grid, cfg, lidar)
-    assert scan_range_limits_m(cfg, lidar) == (lidar.range_min_m, 8.0)
-    assert f.range_max_m == 8.0 and f.sigma_m == cfg.measurement_noise_m
-    assert f.matches(cfg, lidar)
-    assert not f.matches(cfg.model_copy(update={"measurement_noise_m": 0.3}), lidar)
+    cfg, lidar = MclConfig(sensor_range_max_m=12.0), LidarConfig(range_max_m=8.0)
+    f = LikelihoodField(grid, cfg)
+    assert scan_range_limits_m(cfg, lidar) == (lidar.range_min_m, 8.0)  # the tighter limit
+    assert f.range_max_m == 12.0  # z_rand / SensorLimits(2), as MATLAB
+    assert f.sigma_m == cfg.measurement_noise_m and f.max_distance_m == 3.5
+    assert f.matches(cfg)
+    assert not f.matches(cfg.model_copy(update={"measurement_noise_m": 0.3}))
+    assert f.prob_at(np.array([5.0, 5.0])) > 0
+
+
+def test_upsampled_field_keeps_the_obstacles_and_refines_the_steps(grid):
+    kw = dict(sigma_m=SIGMA, max_distance_m=DMAX, z_hit=ZH, z_rand=ZR, range_max_m=RMAX)
+    f1 = LikelihoodField.from_params(grid, **kw)
+    f2 = LikelihoodField.from_params(grid, upsample=2, **kw)
+    inside = centre(12, 10) + [0.2, -0.2]  # inside the obstacle cell: distance 0 at both
+    assert f2.prob_at(inside) == pytest.approx(f1.prob_at(inside), rel=1e-6)
+    # 0.3 m right of the obstacle cell's centre: coarse cell centre is 0.5 m away, fine 0.25 m
+    probe = centre(12, 10) + [0.3, 0.0]
+    assert f1.prob_at(probe) == pytest.approx(p_of(0.5), rel=1e-5)
+    assert f2.prob_at(probe) == pytest.approx(p_of(0.25), rel=1e-5)
+    with pytest.raises(ValueError):
+        LikelihoodField.from_params(grid, upsample=0, **kw)

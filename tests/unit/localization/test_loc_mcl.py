@@ -98,7 +98,7 @@ def test_resampling_interval(grid):
 
 def test_same_seed_same_run_and_shared_field(grid):
     cfg = MclConfig()
-    field = LikelihoodField.from_config(grid, cfg, LIDAR)
+    field = LikelihoodField(grid, cfg)
     a = Mcl(field, cfg, LIDAR, [1.5, 1.5, 0.2], np.random.default_rng(9))
     b = Mcl(grid, cfg, LIDAR, [1.5, 1.5, 0.2], np.random.default_rng(9))
     for i in range(4):

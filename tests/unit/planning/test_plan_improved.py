@@ -3,8 +3,6 @@ alpha. Work is bounded by node counts, never by wall time."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -41,7 +39,8 @@ def test_paths_are_collision_free(shared_data, name, step, params):
         assert gp.path_visible(res.path)
         # any-angle shortening can beat the grid optimum, weighting can lose a little
         assert res.length <= 1.1 * row["optimal_length"] + 1e-9
-        assert res.min_clearance_cells >= 1.0 / math.sqrt(2) - 1e-9
+        # a segment through free cells stays at least half a cell from any blocked centre
+        assert res.min_clearance_cells >= 0.5 - 1e-9
 
 
 @settings(max_examples=150, deadline=None)
@@ -62,21 +61,21 @@ def test_line_of_sight_matches_exact_geometry(seed, density):
 
 
 def test_fewer_nodes_than_classic_on_fixed_cases(shared_data):
-    # Open room with a wall: the line-of-sight exit stops long before the goal.
+    # Open field: the goal is in sight from the start, one expansion instead of the whole line.
     blocked = np.zeros((64, 64), dtype=bool)
-    blocked[10:50, 30] = True
-    c = plan(blocked, (5, 30), (60, 30), "classic")
-    i = plan(blocked, (5, 30), (60, 30), "improved", **TUNED)
-    assert i.saw_goal and i.expanded < 0.5 * c.expanded
-    assert i.length <= c.length + 1e-9
-    # A fixed Berlin query (sampled row 160).
-    blocked, rows = _rows(shared_data, "Berlin_1_256", 20)
-    gp = GridPlanner(blocked)
-    row = rows[8]
-    c = gp.plan(row["start"], row["goal"], "classic")
-    i = gp.plan(row["start"], row["goal"], "improved", **TUNED)
-    assert i.expanded < 0.7 * c.expanded
-    assert i.length <= 1.02 * c.length
+    c = plan(blocked, (5, 30), (60, 40), "classic")
+    i = plan(blocked, (5, 30), (60, 40), "improved", **TUNED)
+    assert i.saw_goal and i.expanded == 1 and c.expanded >= 55
+    assert i.path == [(5, 30), (60, 40)] and i.length < c.length
+    # Fixed MovingAI queries (.scen rows 120 of den312d and 160 of Berlin_1_256).
+    for name, row_index, bound in (("den312d", 120, 0.7), ("Berlin_1_256", 160, 0.6)):
+        blocked, rows = _rows(shared_data, name, 1)
+        row = rows[row_index]
+        gp = GridPlanner(blocked)
+        c = gp.plan(row["start"], row["goal"], "classic")
+        i = gp.plan(row["start"], row["goal"], "improved", **TUNED)
+        assert i.expanded < bound * c.expanded, (name, i.expanded, c.expanded)
+        assert i.length <= 1.02 * c.length
 
 
 def test_sign_of_alpha(shared_data):
@@ -155,8 +154,10 @@ def test_penalty_field_is_cached_per_grid():
 def test_penalty_in_g_keeps_away_from_obstacles():
     blocked = np.zeros((21, 40), dtype=bool)
     blocked[8:13, 18:22] = True  # a pillar on the straight line
-    base = plan(blocked, (2, 10), (37, 10), "classic", shorten=True)
+    base = plan(blocked, (2, 10), (37, 10), "classic")
+    # Unshortened: line-of-sight pruning ignores o(n) and would pull the path back to the corner.
     far = plan(blocked, (2, 10), (37, 10), "improved", alpha=0.0, beta=5.0,
-               influence_radius_cells=4.0, penalty_in_g=True, los_early_exit=False)
-    assert far.found and far.min_clearance_cells > base.min_clearance_cells + 0.5
+               influence_radius_cells=4.0, penalty_in_g=True, los_early_exit=False,
+               shorten=False)
+    assert far.found and far.min_clearance_cells >= 3.0 > base.min_clearance_cells + 1.5
     assert far.length < 1.2 * base.length
