@@ -6,6 +6,11 @@ the slot has no room) -> corrected formation law (Eq. 15-28) -> improved VFH* sa
 (Algorithm 1) -> saturation -> command.
 
 Inputs are only the agent's own sensors and the VL state: the decentralisation invariant.
+
+Neighbours are detected first, at the pose predicted from the last estimate and the odometry
+since, so that the beams that hit other robots can be left out of the MCL update: robots are not
+in the map, and in a featureless corridor a formation's bodies otherwise drag the estimate along
+(measured: 2 m of error in scenario 2 before this). The detections then feed the safety layer.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from dfcoa_net.control.squeeze import squeeze_slot
 from dfcoa_net.control.vfh import SafetyFilter
 from dfcoa_net.localization import Mcl
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.state import AgentStatus, Command, SensorFrame, VLState
+from dfcoa_net.state import AgentStatus, Command, SensorFrame, VLState, wrap_angle
 
 MODES = ("formation", "avoid", "safe_stop", "no_leader", "lost")
 
@@ -49,15 +54,22 @@ class AgentCore:
         self.safety = SafetyFilter(scenario.vfh, scenario.robot, scenario.controller)
         self._seq = 0
         self._last_cmd = np.zeros(2)
+        self._last_est = np.asarray(initial_pose, dtype=float).copy()
+        self._last_odom: np.ndarray | None = None
 
     def step(self, sensors: SensorFrame, vl: VLState | None) -> tuple[Command, AgentStatus]:
         t0 = time.perf_counter()
         sc = self._sc
-        est = self.mcl.step(sensors.odom_pose, sensors.ranges_m, sensors.angle_min_rad,
-                            sensors.angle_increment_rad)
+        predicted = _predict(self._last_est, self._last_odom, sensors.odom_pose)
         det = detect_neighbours(sensors.ranges_m, sensors.angle_min_rad,
-                                sensors.angle_increment_rad, est.pose, self._grid, sc.vfh,
+                                sensors.angle_increment_rad, predicted, self._grid, sc.vfh,
                                 sc.robot.body_radius_m)
+        ranges = sensors.ranges_m
+        if det.robot_beams.any():
+            ranges = np.where(det.robot_beams, np.float32(np.nan), ranges)
+        est = self.mcl.step(sensors.odom_pose, ranges, sensors.angle_min_rad,
+                            sensors.angle_increment_rad)
+        self._last_est, self._last_odom = est.pose, np.asarray(sensors.odom_pose, dtype=float)
         e_x = e_y = 0.0
         steer = float(est.pose[2])
         if vl is None or sensors.stamp_s - vl.stamp_s > sc.timeouts.vl_timeout_s:
@@ -82,6 +94,18 @@ class AgentCore:
                              float(e_x), float(e_y), mode, int(est.n_particles),
                              det.neighbours.copy(), float(steer), compute_s)
         return cmd, status
+
+
+def _predict(est: np.ndarray, odom_prev: np.ndarray | None, odom: np.ndarray) -> np.ndarray:
+    """The last estimate moved by the odometry increment since (composed in the robot frame)."""
+    if odom_prev is None:
+        return est
+    c, s = np.cos(odom_prev[2]), np.sin(odom_prev[2])
+    dx, dy = odom[0] - odom_prev[0], odom[1] - odom_prev[1]
+    lx, ly = c * dx + s * dy, -s * dx + c * dy
+    ce, se = np.cos(est[2]), np.sin(est[2])
+    return np.array([est[0] + ce * lx - se * ly, est[1] + se * lx + ce * ly,
+                     wrap_angle(est[2] + odom[2] - odom_prev[2])])
 
 
 def _toward_zero(x: float, step: float) -> float:

@@ -90,8 +90,9 @@ class DisturbanceConfig(Strict):
     t_end_s: PosFloat = 18.0
     v_mps: Finite = 0.0
     w_radps: Finite = 0.0
-    kind: Literal["constant", "sine"] = "constant"
+    kind: Literal["constant", "sine", "decaying_sine"] = "constant"
     period_s: PosFloat = 6.0
+    decay_s: PosFloat = 5.0  # decaying_sine: amplitude * exp(-(t - t_start_s) / decay_s)
 
     @model_validator(mode="after")
     def _window(self) -> DisturbanceConfig:
@@ -125,8 +126,8 @@ class LeaderConfig(Strict):
     lookahead_m: PosFloat = 0.9
     max_angular_speed_radps: PosFloat = 1.5
     goal_radius_m: PosFloat = 0.5
-    plan_inflation_m: NonNegFloat = 1.2
-    plan_resolution_m: PosFloat = 0.25
+    plan_inflation_m: NonNegFloat = 1.3
+    plan_resolution_m: PosFloat = 0.1
     planner: PlannerConfig = PlannerConfig()
 
 
@@ -188,8 +189,9 @@ class VfhConfig(Strict):
     clear_distance_m: PosFloat = 1.2  # clearance that releases it (hysteresis)
     stop_distance_m: PosFloat = 0.35  # never drive forward into anything closer
     corridor_half_width_m: PosFloat = 0.35  # half width swept ahead when checking clearance
-    body_margin_m: NonNegFloat = 0.1  # added to the body radius for enlargement and the corridor
+    body_margin_m: NonNegFloat = 0.1  # added to the body radius for the swept mask and corridor
     heading_gain_per_s: PosFloat = 2.0  # avoid mode: omega = gain * heading error
+    avoid_max_angular_speed_radps: PosFloat = 0.6  # avoid mode: turn-rate limit (gentle steering)
     # neighbour detection from the scan (no communication)
     unexplained_m: PosFloat = 0.25
     cluster_gap_m: PosFloat = 0.3

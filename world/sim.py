@@ -105,8 +105,11 @@ class WorldSim:
             if not d.t_start_s <= t_s < d.t_end_s:
                 continue
             gain = 1.0
-            if d.kind == "sine":
+            if d.kind in ("sine", "decaying_sine"):
                 gain = math.sin(2.0 * math.pi * (t_s - d.t_start_s) / d.period_s)
+            if d.kind == "decaying_sine":
+                # a knock that rings down: strongest at the start of the window
+                gain *= math.exp(-(t_s - d.t_start_s) / d.decay_s)
             out[d.agent - 1] += gain * np.array([d.v_mps, d.w_radps])
         return out
 

@@ -36,6 +36,7 @@ class Detections:
     neighbours: np.ndarray  # (K, 2) map-frame centres of the robots seen
     unknown_points: np.ndarray  # (M, 2) unexplained endpoints that are not robots
     points_map: np.ndarray  # (P, 2) every valid endpoint in the map frame, beam order
+    robot_beams: np.ndarray  # (B,) bool: beams whose endpoint belongs to a detected neighbour
 
 
 def scan_to_map(ranges_m, angle_min_rad: float, angle_increment_rad: float,
@@ -59,12 +60,13 @@ def detect_neighbours(ranges_m, angle_min_rad: float, angle_increment_rad: float
     pts, valid = scan_to_map(r, angle_min_rad, angle_increment_rad, pose)
     points_map = pts[valid]
     empty = np.zeros((0, 2))
+    no_beams = np.zeros(n_beams, dtype=bool)
     if len(points_map) == 0:
-        return Detections(empty, empty, points_map)
+        return Detections(empty, empty, points_map, no_beams)
     member = np.zeros(n_beams, dtype=bool)
     member[valid] = grid.distance_at(points_map) > cfg.unexplained_m
     if not member.any():
-        return Detections(empty, empty, points_map)
+        return Detections(empty, empty, points_map, no_beams)
 
     # the beam sequence with dropouts removed: +-inf beams stay and break clusters
     seq = np.flatnonzero(~np.isnan(r))
@@ -99,13 +101,15 @@ def detect_neighbours(ranges_m, angle_min_rad: float, angle_increment_rad: float
 
     unknown = cp[~is_robot[label]]
     if not is_robot.any():
-        return Detections(empty, unknown, points_map)
+        return Detections(empty, unknown, points_map, no_beams)
     keep = is_robot[label]
+    robot_beams = no_beams.copy()
+    robot_beams[seq[order][pos][keep]] = True
     rcounts = counts[is_robot]
     rstarts = np.append(0, np.cumsum(rcounts)[:-1])
     centres = _fit_centres(cp[keep], np.repeat(np.arange(len(rcounts)), rcounts), rstarts,
                            rcounts, pose[:2], body_radius_m, fit_iterations)
-    return Detections(centres, unknown, points_map)
+    return Detections(centres, unknown, points_map, robot_beams)
 
 
 def _fit_centres(cp: np.ndarray, label: np.ndarray, starts: np.ndarray, counts: np.ndarray,

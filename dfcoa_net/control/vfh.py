@@ -3,8 +3,8 @@ filter that wraps the formation command with it (DESIGN.md section 6).
 
 Owns: the polar histogram (map-frame bearings, weight 1/d^2 for points within the distance
 limit, Algorithm 1 step 1), the repulsion lambda (d_safe - d) added at each neighbour's bearing
-(step 2), the binary histogram with hysteresis thresholds [low, high], the VFH+-style enlargement
-mask, the candidate set and the cost J = alpha C_obs + beta |wrap(theta - theta_goal)| +
+(step 2), the binary histogram with hysteresis thresholds [low, high], the swept-body mask, the
+candidate set and the cost J = alpha C_obs + beta |wrap(theta - theta_goal)| +
 gamma |wrap(theta - theta_r)| (steps 3-4, Eq. 29), and ``SafetyFilter``.
 
 Sector k (0..n-1) is centred on the map-frame bearing wrap(k * 2 pi / n), exactly Algorithm 1's
@@ -12,10 +12,10 @@ theta_bin = round(theta / dtheta) * dtheta. Two choices beyond the paper, both s
 
 * hysteresis: a sector becomes blocked above ``threshold_high``, free below ``threshold_low``
   and otherwise keeps its previous state (the state lives in ``VfhStar``);
-* enlargement: a point at distance d blocks every sector centred within asin((r + m) / d) of its
-  bearing (r body radius, m margin; the whole forward half-plane once d <= r + m), so a chosen
-  direction is one the body can actually drive along, and a gap is a candidate only when the
-  robot fits through it.
+* swept mask (in place of VFH+'s enlargement): a sector is masked when the body (r + margin)
+  travelling along it would touch a scan point within ``avoid_distance_m``, so a chosen direction
+  is one the body can actually drive along and a gap is a candidate only when the robot fits
+  through it, while a wall running beside the robot does not mask the directions along it.
 
 C_turn uses the robot's heading theta_r as in Algorithm 1 (MATLAB's controllerVFH uses the
 previous choice instead).
@@ -64,35 +64,29 @@ def add_repulsion(h: np.ndarray, rel_nb: np.ndarray, d_safe_m: float, gain: floa
     return out + np.bincount(k, weights=gain * (d_safe_m - d[sel]), minlength=len(out))
 
 
-def enlargement_mask(rel_xy: np.ndarray, n: int, radius_m: float,
-                     distance_limit_m: float) -> np.ndarray:
-    """Sectors whose centre lies within asin(min(1, radius / d)) of some point's bearing.
+def swept_mask(rel_xy: np.ndarray, n: int, radius_m: float, reach_m: float) -> np.ndarray:
+    """Sectors along whose centre direction the body (radius ``radius_m``) hits a point within
+    ``reach_m`` of travel.
 
-    Painted with a circular difference array, O(points + sectors).
+    This replaces VFH+'s enlargement (every sector within asin(r/d) of a point's bearing): next
+    to a parallel wall at 0.55 m that rule masks every direction leaning toward the wall at all,
+    so a robot squeezed past an obstacle could never hand back to formation keeping. The swept
+    test masks only the directions that really lead into something soon (measured: a direction
+    12.8 deg toward that wall is the first one masked with r = 0.35 m, reach 0.9 m).
     """
+    if len(rel_xy) == 0:
+        return np.zeros(n, dtype=bool)
     d = np.hypot(rel_xy[:, 0], rel_xy[:, 1])
-    sel = (d <= distance_limit_m) & (d > 0.0)
-    if not sel.any():
+    pts = rel_xy[(d <= reach_m + radius_m) & (d > 0.0)]
+    if len(pts) == 0:
         return np.zeros(n, dtype=bool)
-    phi = np.arctan2(rel_xy[sel, 1], rel_xy[sel, 0])
-    half = np.arcsin(np.minimum(1.0, radius_m / d[sel]))
-    step = _TWO_PI / n
-    # integer centres k strictly inside (phi - half, phi + half)
-    lo = np.floor((phi - half) / step).astype(np.int64) + 1
-    hi = np.ceil((phi + half) / step).astype(np.int64) - 1
-    count = np.minimum(hi - lo + 1, n)
-    keep = count > 0
-    if not keep.any():
-        return np.zeros(n, dtype=bool)
-    start, count = lo[keep] % n, count[keep]
-    end = start + count
-    wraps = end > n
-    idx = np.concatenate([start, np.minimum(end, n), np.zeros(wraps.sum(), np.int64),
-                          end[wraps] - n])
-    wts = np.concatenate([np.ones(len(start)), -np.ones(len(start)), np.ones(wraps.sum()),
-                          -np.ones(wraps.sum())])
-    diff = np.bincount(idx, weights=wts, minlength=n + 1)
-    return np.cumsum(diff[:n]) > 0.5
+    centres = sector_centres(n)
+    c, s = np.cos(centres)[:, None], np.sin(centres)[:, None]
+    x = c * pts[None, :, 0] + s * pts[None, :, 1]  # (n, P) along each direction
+    y = c * pts[None, :, 1] - s * pts[None, :, 0]  # (n, P) across it
+    hit = (np.abs(y) < radius_m) & (x > -radius_m)
+    contact = x - np.sqrt(np.maximum(radius_m**2 - y * y, 0.0))
+    return (hit & (contact < reach_m)).any(axis=1)
 
 
 def select_direction(h: np.ndarray, free: np.ndarray, theta_goal: float, theta_r: float,
@@ -114,7 +108,7 @@ class VfhResult:
     histogram: np.ndarray  # (n,) H including repulsion
     blocked: np.ndarray  # (n,) binary histogram of H after hysteresis
     obstacle_blocked: np.ndarray  # (n,) the same for the scan part of H alone (no repulsion)
-    masked: np.ndarray  # (n,) enlargement mask
+    masked: np.ndarray  # (n,) directions the body cannot travel (swept_mask)
     free: np.ndarray  # (n,) candidates: not blocked and not masked
 
 
@@ -152,7 +146,7 @@ class VfhStar:
              theta_goal: float, rel_mask_points: np.ndarray | None = None) -> VfhResult:
         """One evaluation from points and neighbours given relative to the robot (map axes).
 
-        ``rel_mask_points`` (default: ``rel_points``) feed the enlargement mask; being an OR it
+        ``rel_mask_points`` (default: ``rel_points``) feed the swept mask; being an OR it
         tolerates duplicates, unlike the histogram's sum.
         """
         c = self.cfg
@@ -162,7 +156,7 @@ class VfhStar:
         blocked = self.update_binary(h)
         self.obstacle_blocked = self._hysteresis(h_scan, self.obstacle_blocked)
         mp = rel_points if rel_mask_points is None else rel_mask_points
-        masked = enlargement_mask(mp, n, self.radius_m, c.distance_limit_m)
+        masked = swept_mask(mp, n, self.radius_m, c.avoid_distance_m)
         free = ~blocked & ~masked
         theta, _ = select_direction(h, free, theta_goal, float(pose[2]), c.alpha, c.beta, c.gamma)
         return VfhResult(theta, h, blocked, self.obstacle_blocked.copy(), masked, free)
@@ -218,7 +212,7 @@ class SafetyFilter:
       histogram (scan density, no repulsion) blocks theta_f's sector or the clearance drops under
       ``avoid_distance_m``;
     * release when that sector is free again, the clearance reaches ``clear_distance_m``
-      (hysteresis) and theta_f is not in the enlargement mask of the static points (the scan
+      (hysteresis) and theta_f is not in the swept mask of the static points (the scan
       minus detected neighbours' bodies) - i.e. the formation's own direction no longer leads
       into the obstacle within the VFH window - and the command drives forward again (one that
       only turns in place keeps the manoeuvre going), or at once when the command stands still.
@@ -253,8 +247,8 @@ class SafetyFilter:
         if len(rel_nb) and len(rel_all):
             d2 = ((rel_all[:, None, :] - rel_nb[None, :, :]) ** 2).sum(axis=-1)
             rel_all = rel_all[~(d2 < (self.r_m + self.cfg.unexplained_m) ** 2).any(axis=1)]
-        return enlargement_mask(rel_all, self.cfg.num_sectors, self.vfh.radius_m,
-                                self.cfg.distance_limit_m)
+        return swept_mask(rel_all, self.cfg.num_sectors, self.vfh.radius_m,
+                          self.cfg.avoid_distance_m)
 
     def step(self, pose_est, points_map, neighbours, unknown_points, v_cmd: float, w_cmd: float,
              target_xy) -> FilterOutput:
@@ -286,15 +280,16 @@ class SafetyFilter:
         c_clear = min(corridor_clearance(near, theta_form, hw, r),
                       corridor_clearance(near, th, hw, r))
         k_form = sector_of(theta_form, n)
+        # "blocked" means the body, moving the way the formation asks, touches a static point
+        # within avoid_distance_m (the swept mask), not merely a dense sector: a wall running
+        # 0.55 m beside a squeezed robot is dense in every sector leaning toward it.
+        form_blocked = bool(self._static_mask(rel_all, rel_nb)[k_form])
         if not self.avoiding:
             # only a command that drives forward can run into something
-            self.avoiding = v_cmd > 1e-3 and (bool(res.obstacle_blocked[k_form])
-                                              or c_clear < c.avoid_distance_m)
+            self.avoiding = v_cmd > 1e-3 and (form_blocked or c_clear < c.avoid_distance_m)
         elif p_speed < 1e-3:
             self.avoiding = False  # the formation wants to stand still: nothing to avoid
-        elif (v_cmd > 1e-3 and not res.obstacle_blocked[k_form]
-              and c_clear >= c.clear_distance_m
-              and not self._static_mask(rel_all, rel_nb)[k_form]):
+        elif v_cmd > 1e-3 and not form_blocked and c_clear >= c.clear_distance_m:
             # a command that only turns in place has no direction of travel to hand back to
             self.avoiding = False
 
@@ -305,8 +300,10 @@ class SafetyFilter:
         s_head = corridor_clearance(near, th, r, r)
         if self.avoiding:
             err = wrap_angle(theta_star - th)
-            w = float(np.clip(self.heading_gain_per_s * err, -self.ctl.max_angular_speed_radps,
-                              self.ctl.max_angular_speed_radps))
+            # a gentler turn rate than the law's limit: avoidance is a correction, and hard
+            # turns of one robot are what the VCE (mean angular velocity) pays for
+            w_max = min(c.avoid_max_angular_speed_radps, self.ctl.max_angular_speed_radps)
+            w = float(np.clip(self.heading_gain_per_s * err, -w_max, w_max))
             v = (min(p_speed, self.ctl.max_speed_mps) * max(0.0, math.cos(err))
                  * _ramp(s_head, c.stop_distance_m, c.avoid_distance_m))
             if not math.isfinite(res.theta_star):

@@ -15,11 +15,11 @@ from dfcoa_net.control.vfh import (
     VfhStar,
     add_repulsion,
     corridor_clearance,
-    enlargement_mask,
     polar_histogram,
     sector_centres,
     sector_of,
     select_direction,
+    swept_mask,
 )
 from dfcoa_net.state import wrap_angle
 
@@ -73,24 +73,29 @@ def test_binary_histogram_hysteresis():
         assert not b[1:].any()
 
 
-def test_enlargement_mask_half_width_and_gap():
+def test_swept_mask_masks_only_directions_that_lead_into_something():
     n = 72  # 5 deg sectors
-    m = enlargement_mask(np.array([[1.0, 0.0]]), n, radius_m=0.35, distance_limit_m=3.0)
-    half = math.asin(0.35)  # 20.5 deg: sectors -20..20 deg
     centres = sector_centres(n)
-    np.testing.assert_array_equal(m, np.abs(centres) < half)
-    assert m.sum() == 9
-    # a point inside the radius blocks the whole forward half-plane
-    m = enlargement_mask(np.array([[0.3, 0.0]]), n, radius_m=0.35, distance_limit_m=3.0)
-    assert m.sum() == 35 and m[0] and not m[36]
-    # wrap-around: a point behind paints both ends of the array
-    m = enlargement_mask(np.array([[-1.0, 0.0]]), n, radius_m=0.35, distance_limit_m=3.0)
-    np.testing.assert_array_equal(m, np.abs(wrap_angle(centres - math.pi)) < half)
-    # a gap: two posts 2 m ahead, 1.0 m apart -> the robot (0.7 m wide with margin) fits
-    posts = np.array([[2.0, 0.5], [2.0, -0.5]])
-    assert not enlargement_mask(posts, n, 0.35, 3.0)[0]
-    posts = np.array([[2.0, 0.3], [2.0, -0.3]])  # 0.6 m apart: it does not
-    assert enlargement_mask(posts, n, 0.35, 3.0)[0]
+    # a point 1 m ahead, body radius 0.35 m, reach 0.9 m: directions whose swept disk reaches it
+    # within 0.9 m of travel are those with |y| = sin(a) < 0.35 and x - sqrt(r^2 - y^2) < 0.9
+    m = swept_mask(np.array([[1.0, 0.0]]), n, radius_m=0.35, reach_m=0.9)
+    expect = (np.abs(np.sin(centres)) < 0.35) & (np.cos(centres) > 0)
+    np.testing.assert_array_equal(m, expect)
+    # beyond the reach nothing is masked
+    assert not swept_mask(np.array([[1.5, 0.0]]), n, 0.35, 0.9).any()
+    # a point behind masks nothing forward, but its own direction
+    m = swept_mask(np.array([[-0.8, 0.0]]), n, 0.35, 0.9)
+    assert m[36] and not m[0]
+    # a parallel wall 0.55 m to the left: straight ahead and 10 deg toward it stay free,
+    # 15 deg toward it is masked (contact after 0.2 / sin(15 deg) = 0.77 m < 0.9 m)
+    wall = np.column_stack([np.linspace(-2, 3, 200), np.full(200, 0.55)])
+    m = swept_mask(wall, n, 0.35, 0.9)
+    assert not m[0] and not m[2] and m[3] and not m[-3]
+    # a gap: two posts 0.5 m ahead, 1.0 m apart -> the robot (0.7 m wide with margin) fits
+    posts = np.array([[0.5, 0.5], [0.5, -0.5]])
+    assert not swept_mask(posts, n, 0.35, 0.9)[0]
+    posts = np.array([[0.5, 0.3], [0.5, -0.3]])  # 0.6 m apart: it does not
+    assert swept_mask(posts, n, 0.35, 0.9)[0]
 
 
 def test_cost_j_selection():
