@@ -44,5 +44,7 @@ def squeeze_slot(
     ty = py[:, None] + s * sx + c * sy[None, :]
     clearance = grid.distance_at(np.stack([tx, ty], axis=-1)) - 0.5 * grid.resolution_m
     ok = np.all(clearance >= body_radius_m + cfg.squeeze_margin_m, axis=0)  # (K,)
-    k = kappas[np.argmax(ok)] if ok.any() else kappas[-1]
+    # no factor makes room (an obstacle sits in the middle of the formation's way): squeezing
+    # would only pull the slot into it, so take the factor with the most room, ties to 1
+    k = kappas[np.argmax(ok)] if ok.any() else kappas[np.argmax(clearance.min(axis=0))]
     return np.array([sx, float(slot[1]) * k])

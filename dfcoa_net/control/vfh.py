@@ -84,7 +84,9 @@ def swept_mask(rel_xy: np.ndarray, n: int, radius_m: float, reach_m: float) -> n
     c, s = np.cos(centres)[:, None], np.sin(centres)[:, None]
     x = c * pts[None, :, 0] + s * pts[None, :, 1]  # (n, P) along each direction
     y = c * pts[None, :, 1] - s * pts[None, :, 0]  # (n, P) across it
-    hit = (np.abs(y) < radius_m) & (x > -radius_m)
+    # only points ahead along a direction can be run into; one already inside the radius must
+    # not mask the directions leading away from it, or a robot grazing a corner could never leave
+    hit = (np.abs(y) < radius_m) & (x > 0.0)
     contact = x - np.sqrt(np.maximum(radius_m**2 - y * y, 0.0))
     return (hit & (contact < reach_m)).any(axis=1)
 

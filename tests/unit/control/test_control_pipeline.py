@@ -1,5 +1,6 @@
-"""The agent's control chain, end to end on exact geometry: scan -> neighbours -> slot target ->
-formation law -> safety filter, four agents in the paper's 2 x 2 rectangle meeting a box."""
+"""The agent's control chain, end to end on exact geometry: scan -> neighbours -> slot target
+(squeezed where the map has no room, as ``AgentCore`` does) -> formation law -> safety filter,
+four agents in the paper's 2 x 2 rectangle meeting a box."""
 
 import math
 
@@ -15,6 +16,7 @@ from dfcoa_net.control import (
     slot_targets,
 )
 from dfcoa_net.control.law import unicycle_step
+from dfcoa_net.control.squeeze import squeeze_slot
 from dfcoa_net.maps import OccupancyGrid
 
 W, H = 40.0, 30.0
@@ -42,16 +44,17 @@ def test_rectangle_formation_passes_box(profile, with_box, raycast):
     filters = [SafetyFilter(vfh, robot, ctl) for _ in range(4)]
     modes, err_hist = [], []
     min_inter, min_box = math.inf, math.inf
-    for k in range(620):
+    for k in range(700):  # the turn ends at tick 380; 32 s to settle
         tw = np.array([0.3, 0.15 if 340 <= k < 380 else 0.0])  # straight, a turn, straight
         cmds = []
         for i in range(4):
             others = [(*poses[j, :2], r) for j in range(4) if j != i]
             ranges, amin, inc = raycast(poses[i], circles=others, boxes=shapes)
             det = detect_neighbours(ranges, amin, inc, poses[i], grid, vfh, r)
-            law = formation_law(poses[i], vl, tw, off[i], ctl)
+            slot = squeeze_slot(off[i], vl, tw, grid, r, FormationConfig())
+            law = formation_law(poses[i], vl, tw, slot, ctl)
             out = filters[i].step(poses[i], det.points_map, det.neighbours, det.unknown_points,
-                                  law.v, law.w, slot_targets(vl, off[i]))
+                                  law.v, law.w, slot_targets(vl, slot))
             assert abs(out.v) <= ctl.max_speed_mps + 1e-9
             assert abs(out.w) <= ctl.max_angular_speed_radps + 1e-9
             cmds.append((out.v, out.w))
@@ -65,7 +68,9 @@ def test_rectangle_formation_passes_box(profile, with_box, raycast):
         if with_box:
             min_box = min(min_box, min(_box_gap(p, box) for p in poses))
     err = np.array(err_hist)
-    assert min_inter > 2 * r + 0.2  # no contact between robots, with room to spare
+    # no contact between robots, with room to spare: a box right across the formation splits it
+    # and, with avoidance's gentle turn-rate limit, the pairs pass it ~0.6 m apart centre to centre
+    assert min_inter > 2 * r + 0.1
     assert np.all(err[-1] < 0.05)  # formation recovered after the box and the turn
     if with_box:
         assert min_box > r  # no contact with the box

@@ -86,6 +86,9 @@ def test_swept_mask_masks_only_directions_that_lead_into_something():
     # a point behind masks nothing forward, but its own direction
     m = swept_mask(np.array([[-0.8, 0.0]]), n, 0.35, 0.9)
     assert m[36] and not m[0]
+    # a point already inside the radius masks the directions toward it, never those away
+    m = swept_mask(np.array([[0.3, 0.0]]), n, 0.35, 0.9)
+    assert m[0] and m[10] and not m[36] and not m[20]
     # a parallel wall 0.55 m to the left: straight ahead and 10 deg toward it stay free,
     # 15 deg toward it is masked (contact after 0.2 / sin(15 deg) = 0.77 m < 0.9 m)
     wall = np.column_stack([np.linspace(-2, 3, 200), np.full(200, 0.55)])
@@ -211,9 +214,10 @@ def test_avoid_releases_with_hysteresis():
     assert f.step(pose, post(0.25 + 0.8), EMPTY, EMPTY, 0.5, 0.0, target).mode == "avoid"
     # back at 1.0, between avoid (0.9) and clear (1.2): stays in avoid
     assert f.step(pose, post(0.25 + 1.0), EMPTY, EMPTY, 0.5, 0.0, target).mode == "avoid"
-    # at 1.3 >= clear 1.2 but still dead ahead: the formation direction still leads into it
-    # (enlargement mask over the VFH window), so avoidance holds
-    assert f.step(pose, post(0.25 + 1.3), EMPTY, EMPTY, 0.5, 0.0, target).mode == "avoid"
+    # at 1.3 >= clear 1.2 the swept body meets nothing within the avoid distance: released
+    assert f.step(pose, post(0.25 + 1.3), EMPTY, EMPTY, 0.5, 0.0, target).mode == "formation"
+    f.step(pose, post(0.25 + 0.8), EMPTY, EMPTY, 0.5, 0.0, target)
+    assert f.avoiding
     # off the formation's path: released, the command passes untouched
     out = f.step(pose, np.array([[1.55, 0.8]]), EMPTY, EMPTY, 0.5, 0.0, target)
     assert out.mode == "formation" and out.v == 0.5
@@ -228,7 +232,8 @@ def test_avoid_releases_with_hysteresis():
     assert f.step(pose, post(0.25 + 0.8), EMPTY, EMPTY, 0.0, 0.0, target).mode == "formation"
 
 
-def test_dense_obstacle_sector_engages_avoid_but_repulsion_alone_does_not():
+def test_density_or_repulsion_alone_do_not_engage_avoid():
+    """Avoid engages only when the swept body meets something within the avoid distance."""
     cfg = VfhConfig(profile="paper")  # d_safe 8.5 m: repulsion blocks every close neighbour
     f = SafetyFilter(cfg, ROBOT, CTL)
     pose, target = np.zeros(3), np.array([5.0, 0.0])
@@ -236,13 +241,21 @@ def test_dense_obstacle_sector_engages_avoid_but_repulsion_alone_does_not():
     out = f.step(pose, EMPTY, ahead, EMPTY, 0.3, 0.0, target)
     assert f.last.blocked[0] and not f.last.obstacle_blocked[0]
     assert out.mode == "formation" and out.v == 0.3
-    # a dense cluster 1.5 m ahead, beyond the avoid distance, blocks the sector by density alone
+    # a dense cluster 1.5 m ahead blocks the sector by density, but is beyond the avoid distance
     f = SafetyFilter(VfhConfig(profile="tuned"), ROBOT, CTL)
     ys = np.linspace(-0.06, 0.06, 30)  # 30 x 1/1.5^2 = 13 > threshold_high 8
     dense = np.column_stack([np.full_like(ys, 1.5), ys])
     out = f.step(pose, dense, EMPTY, EMPTY, 0.3, 0.0, target)
     assert out.forward_clearance_m > f.cfg.avoid_distance_m
-    assert f.last.obstacle_blocked[0] and out.mode == "avoid"
+    assert f.last.obstacle_blocked[0] and out.mode == "formation"
+    # a wall 0.55 m beside the robot (a squeezed agent): a command leaning 10 deg toward it
+    # stays in formation; one leaning 30 deg toward it (contact after 0.4 m) avoids
+    wall = np.column_stack([np.linspace(-2, 3, 200), np.full(200, 0.55)])
+    f = SafetyFilter(VfhConfig(profile="tuned"), ROBOT, CTL)
+    w10 = 0.3 * math.tan(math.radians(10)) / CTL.tracking_offset_m
+    assert f.step(pose, wall, EMPTY, EMPTY, 0.3, w10, target).mode == "formation"
+    w30 = 0.3 * math.tan(math.radians(30)) / CTL.tracking_offset_m
+    assert f.step(pose, wall, EMPTY, EMPTY, 0.3, w30, target).mode == "avoid"
 
 
 def _box_distance(p, box):
