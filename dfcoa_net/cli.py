@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -27,7 +27,7 @@ console = Console(stderr=False)
 err_console = Console(stderr=True)
 
 
-class Shape(str, Enum):
+class Shape(StrEnum):
     rectangle = "rectangle"
     line = "line"
     column = "column"
@@ -37,7 +37,7 @@ class Shape(str, Enum):
     grid = "grid"
 
 
-class VfhProfile(str, Enum):
+class VfhProfile(StrEnum):
     paper = "paper"
     tuned = "tuned"
 
@@ -74,7 +74,11 @@ def scenarios() -> None:
 
 
 @app.command()
-def validate(file: Annotated[Path, typer.Argument(help="A scenario TOML file.")]) -> None:
+def validate(
+    file: Annotated[Path, typer.Argument(help="A scenario TOML file.")],
+    draw: Annotated[Path | None,
+                    typer.Option(help="Also draw the map and plan to this PNG.")] = None,
+) -> None:
     """Check a scenario file: parse, validate every field, build its map and plan its path."""
     from dfcoa_net.leader import PlanningError, make_plan
 
@@ -84,15 +88,23 @@ def validate(file: Annotated[Path, typer.Argument(help="A scenario TOML file.")]
     except PlanningError as exc:
         raise _fail(f"{file}: {exc}") from exc
     console.print(f"{file}: ok ({scenario.name}: map {grid.cols}x{grid.rows} cells at "
-                  f"{grid.resolution_m} m, {len(plan.waypoints)} waypoints)", highlight=False)
+                  f"{grid.resolution_m} m, {grid.components[1]} obstacle components, plan "
+                  f"{plan.length_m:.1f} m in {len(plan.waypoints)} waypoints)", highlight=False)
+    if draw is not None:
+        from dfcoa_net.run.plots import plot_scenario
+
+        plot_scenario(grid, plan.waypoints, scenario.start, scenario.goal,
+                      f"{scenario.name}: {scenario.description}"[:70], draw)
 
 
 @app.command()
 def simulate(
-    scenario: Annotated[str, typer.Argument(help="Bundled scenario name or TOML file.")] = "scenario1",
+    scenario: Annotated[str, typer.Argument(help="Bundled scenario name or TOML file.")] = (
+        "scenario1"),
     agents: Annotated[int | None, typer.Option(min=1, max=256, help="Number of UGVs.")] = None,
-    seed: Annotated[int | None, typer.Option(min=0, help="Random seed (default: the file's).")] = None,
-    out: Annotated[Path | None, typer.Option(help="Run directory (default runs/<utc>-<scenario>).")] = None,
+    seed: Annotated[int | None, typer.Option(min=0, help="Seed (default: the file's).")] = None,
+    out: Annotated[Path | None,
+                   typer.Option(help="Run directory (default runs/<utc>-<scenario>).")] = None,
     shape: Annotated[Shape | None, typer.Option(help="Formation shape override.")] = None,
     vfh_profile: Annotated[VfhProfile | None, typer.Option(help="VFH* parameter profile.")] = None,
     plots: Annotated[bool, typer.Option(help="Write plots/*.png.")] = True,
@@ -107,9 +119,15 @@ def simulate(
         overrides["formation.shape"] = shape.value
     if vfh_profile is not None:
         overrides["vfh"] = {"profile": vfh_profile.value}
+    from dfcoa_net.leader import PlanningError
+    from dfcoa_net.run.engine import StartPoseError
+
     sc, grid = _load(scenario, overrides)
     run_dir = out or default_run_dir(sc.name)
-    metrics = simulate_to_dir(sc, grid, run_dir, seed=seed, plots=plots, console=console)
+    try:
+        metrics = simulate_to_dir(sc, grid, run_dir, seed=seed, plots=plots, console=console)
+    except (StartPoseError, PlanningError) as exc:
+        raise _fail(str(exc)) from exc
     from dfcoa_net.run.report import console_table
 
     console.print(console_table(metrics))
@@ -140,8 +158,10 @@ def _xy(text: str, what: str) -> tuple[float, float]:
 
 @app.command()
 def plan(
-    map_: Annotated[str, typer.Argument(metavar="MAP", help="Scenario name/TOML, ROS map YAML or MovingAI .map.")],
-    start: Annotated[str, typer.Option(help="X,Y: metres for scenarios/ROS maps, cells (col,row) for .map.")],
+    map_: Annotated[str, typer.Argument(
+        metavar="MAP", help="Scenario name/TOML, ROS map YAML or MovingAI .map.")],
+    start: Annotated[str, typer.Option(
+        help="X,Y: metres for scenarios/ROS maps, cells (col,row) for .map.")],
     goal: Annotated[str, typer.Option(help="X,Y like --start.")],
     method: Annotated[str, typer.Option(help="classic or improved.")] = "improved",
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
@@ -165,11 +185,15 @@ def plan(
 
 
 @bench_app.command("plan")
-def bench_plan(samples: Annotated[int, typer.Option(min=1, help="Rows per MovingAI map.")] = 20) -> None:
+def bench_plan(
+    rows: Annotated[int, typer.Option(min=1, help="Rows per MovingAI .scen file.")] = 50,
+    data_dir: Annotated[str | None, typer.Option(help="MovingAI folder (default: "
+                                                 "shared/data/movingai beside the repo).")] = None,
+) -> None:
     """Improved vs classic A* (and pyastar2d when installed) on scenario and MovingAI maps."""
     from dfcoa_net.run.benches import bench_plan as run
 
-    console.print(run(samples), markup=False, highlight=False)
+    console.print(run(rows, data_dir), markup=False, highlight=False)
 
 
 @bench_app.command("mcl")

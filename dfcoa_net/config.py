@@ -135,7 +135,8 @@ class LeaderConfig(Strict):
 class FormationConfig(Strict):
     """Slot layout in the VL frame (paper Eq. 3-5). ``rectangle`` is the paper's shape."""
 
-    shape: Literal["rectangle", "line", "column", "wedge", "diamond", "circle", "grid"] = "rectangle"
+    shape: Literal["rectangle", "line", "column", "wedge", "diamond", "circle", "grid"] = (
+        "rectangle")
     n_agents: Annotated[int, Field(ge=1, le=256)] = 4
     width_m: PosFloat = 2.0  # lateral extent of the rectangle (w)
     length_m: PosFloat = 2.0  # longitudinal extent of the rectangle (l)

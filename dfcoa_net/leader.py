@@ -65,8 +65,8 @@ class VirtualLeader:
             v, w = 0.0, 0.0
         else:
             v, w, _ = self._pursuit.step(self.pose)
+        progress = 1.0 if self.goal_reached else float(self._pursuit.progress(self.pose))
         state = VLState(tick=tick, stamp_s=tick * self._dt_s, pose=self.pose.copy(),
-                        twist=np.array([v, w]), goal_reached=self.goal_reached,
-                        progress=1.0 if self.goal_reached else float(self._pursuit.progress(self.pose)))
+                        twist=np.array([v, w]), goal_reached=self.goal_reached, progress=progress)
         self.pose = integrate_unicycle(self.pose[None, :], np.array([[v, w]]), self._dt_s)[0]
         return state

@@ -160,7 +160,8 @@ class OccupancyGrid:
         for poly in polygons:
             b |= _points_in_polygon(X, Y, np.asarray(poly, dtype=float))
         if border_m > 0:
-            b |= (X < border_m) | (X > width_m - border_m) | (Y < border_m) | (Y > height_m - border_m)
+            b |= (X < border_m) | (X > width_m - border_m)
+            b |= (Y < border_m) | (Y > height_m - border_m)
         return cls(b, resolution_m, (0.0, 0.0), source=source)
 
 

@@ -45,5 +45,7 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
         final_err <= scenario.leader.goal_radius_m + scenario.metrics.tau_c_m)
     m["vfh_profile"] = scenario.vfh.profile
     m["formation_shape"] = scenario.formation.shape
-    m["planner"] = {"method": scenario.leader.planner.method, **rec.plan_stats}
+    # wall-clock figures stay out of metrics.json (same seed => same bytes); see timing.json
+    m["planner"] = {"method": scenario.leader.planner.method,
+                    **{k: v for k, v in rec.plan_stats.items() if k != "seconds"}}
     return m, series

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dfcoa_net.config import Scenario, load_scenario, resolve_scenario
-from dfcoa_net.maps import OccupancyGrid, grid_from_config
+from dfcoa_net.maps import OccupancyGrid
 
 
 def bench_mcl() -> str:
@@ -24,12 +24,13 @@ def bench_tick(scenario: Scenario, grid: OccupancyGrid, sim_s: float) -> str:
     return format_tick_bench(run_tick_bench(scenario, grid, sim_s))
 
 
-def scenario_plan_cases() -> list[tuple[str, OccupancyGrid, tuple, tuple, float, float]]:
-    """(name, grid, start, goal, inflation_m, resolution_m) for each bundled scenario."""
-    cases = []
-    for name in ("scenario1", "scenario2"):
-        sc, base = load_scenario(resolve_scenario(name))
-        grid = grid_from_config(sc.map, base)
-        cases.append((name, grid, tuple(sc.start), tuple(sc.goal), sc.leader.plan_inflation_m,
-                      sc.leader.plan_resolution_m))
-    return cases
+def bench_plan(rows_per_map: int, data_dir: str | None = None) -> str:
+    """Classic vs improved A* (and pyastar2d when installed) on the bundled scenarios' maps and
+    the MovingAI maps, with the scenario's planner settings (improved A* as the leader uses it)."""
+    from dfcoa_net.bench.plan import format_plan_bench, run_plan_bench, scenario_case
+
+    sc, _ = load_scenario(resolve_scenario("scenario1"))
+    rows = run_plan_bench(rows_per_map=rows_per_map, planner=sc.leader.planner,
+                          scenarios=[scenario_case(n) for n in ("scenario1", "scenario2")],
+                          data_dir=data_dir)
+    return f"improved A*: {sc.leader.planner.model_dump()}\n" + format_plan_bench(rows)

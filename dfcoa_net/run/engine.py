@@ -25,6 +25,10 @@ from dfcoa_net.run.recording import Recording
 from dfcoa_net.world.sim import WorldSim
 
 
+class StartPoseError(ValueError):
+    """A formation slot at the start lies inside an obstacle or outside the map."""
+
+
 def world_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng([seed, 0])
 
@@ -57,6 +61,12 @@ def build_fleet(scenario: Scenario, grid: OccupancyGrid, n_agents: int, seed: in
     poses0 = initial_poses(leader.pose, offsets)
     world = WorldSim(grid, scenario.robot, scenario.lidar, scenario.odometry,
                      list(scenario.disturbances), poses0, scenario.dt_s, world_rng(seed))
+    inside = np.flatnonzero(world.map_clearance_m(poses0[:, :2]) < scenario.robot.body_radius_m)
+    if len(inside):
+        where = ", ".join(f"agent {i + 1} at ({poses0[i, 0]:.2f}, {poses0[i, 1]:.2f})"
+                          for i in inside)
+        raise StartPoseError(f"{scenario.name}: {where} would start inside an obstacle or "
+                             f"outside the map; choose another formation shape, spacing or start")
     field = LikelihoodField(grid, scenario.mcl)
     agents = [AgentCore(i + 1, scenario, grid, offsets[i], poses0[i], agent_rng(seed, i + 1),
                         likelihood_field=field) for i in range(n_agents)]

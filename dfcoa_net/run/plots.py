@@ -53,6 +53,28 @@ def plot_trajectories(rec: Recording, grid: OccupancyGrid, path: Path) -> None:
     plt.close(fig)
 
 
+def plot_scenario(grid: OccupancyGrid, waypoints: np.ndarray, start, goal, title: str,
+                  path: Path) -> None:
+    """The map with the leader's planned path (the README's scenario figures)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 6 * grid.height_m / max(grid.width_m, 1e-9)))
+    ox, oy = grid.origin_xy
+    ax.imshow(grid.blocked, origin="lower", cmap="Greys", alpha=0.8,
+              extent=(ox, ox + grid.width_m, oy, oy + grid.height_m))
+    ax.plot(waypoints[:, 0], waypoints[:, 1], "-", color="tab:red", lw=1.5,
+            label="VL plan (improved A*)")
+    ax.plot(*start, "go", ms=8, label="start")
+    ax.plot(*goal, "r*", ms=12, label="goal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal")
+    ax.legend(loc="best", fontsize=7)
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def plot_velocities(rec: Recording, path: Path) -> None:
     plt = _plt()
     fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)

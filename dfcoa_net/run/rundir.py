@@ -81,6 +81,7 @@ def simulate_to_dir(scenario: Scenario, grid: OccupancyGrid, run_dir: Path,
     rec.save(run_dir / "arrays.npz")
     metrics = write_outputs(rec, grid, scenario, run_dir, plots=plots)
     timing = {"wall_s": wall_s, "sim_s": rec.ticks * scenario.dt_s, "ticks": rec.ticks,
+              "plan_s": rec.plan_stats.get("seconds"),
               "realtime_factor": rec.ticks * scenario.dt_s / wall_s if wall_s > 0 else None}
     write_atomic(run_dir / "timing.json", json.dumps(timing, indent=2) + "\n")
     return metrics

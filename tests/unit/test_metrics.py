@@ -367,7 +367,7 @@ def test_free_map_and_no_live_robot_with_a_grid():
 
 
 def test_default_lambda1_scores_one_pair_at_d_crit_as_one():
-    """DESIGN.md section 7: one pair at d_crit = 0.5 m scores exactly 1 (ordered pairs, 0.5 each)."""
+    """DESIGN.md section 7: one pair at d_crit = 0.5 m scores exactly 1 (ordered pairs, 0.5)."""
     xy = np.array([[[0.0, 0.0], [0.5, 0.0]], [[0.0, 0.0], [1.0, 0.0]]])
     run = RunArrays(t_s=np.arange(2.0), poses=_poses(xy), twists=np.zeros((2, 2, 2)),
                     alive=np.ones((2, 2), dtype=bool), vl_pose=np.zeros((2, 3)),

@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dfcoa_net.config import RobotConfig
+from dfcoa_net.state import wrap_angle
 from dfcoa_net.world.kinematics import (
     drive,
     integrate_unicycle,
@@ -10,11 +15,6 @@ from dfcoa_net.world.kinematics import (
     twist_to_wheels,
     wheels_to_twist,
 )
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from dfcoa_net.config import RobotConfig
-from dfcoa_net.state import wrap_angle
 
 ROBOT = RobotConfig()
 

@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 import pytest
-from dfcoa_net.world.lidar import LidarModel, beam_layout, march_map_ranges
 
 from dfcoa_net.config import LidarConfig
 from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.world.lidar import LidarModel, beam_layout, march_map_ranges
 
 R_BODY = 0.25
 EXACT = LidarConfig(noise_std_m=0.0)  # 360 beams over 360 deg, 0.12-10 m

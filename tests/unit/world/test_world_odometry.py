@@ -5,11 +5,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from dfcoa_net.world.kinematics import drive
-from dfcoa_net.world.odometry import WheelOdometry
 
 from dfcoa_net.config import OdometryConfig, RobotConfig
 from dfcoa_net.state import wrap_angle
+from dfcoa_net.world.kinematics import drive
+from dfcoa_net.world.odometry import WheelOdometry
 
 ROBOT = RobotConfig()
 DT = 0.1

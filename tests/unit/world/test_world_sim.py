@@ -6,13 +6,13 @@ import math
 
 import numpy as np
 import pytest
-from dfcoa_net.world.kinematics import integrate_unicycle
-from dfcoa_net.world.sim import WorldSim
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dfcoa_net.config import DisturbanceConfig, LidarConfig, OdometryConfig, RobotConfig
 from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.world.kinematics import integrate_unicycle
+from dfcoa_net.world.sim import WorldSim
 
 ROBOT = RobotConfig()  # body radius 0.25 m
 R = ROBOT.body_radius_m

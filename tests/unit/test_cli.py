@@ -1,0 +1,53 @@
+"""The command line: exit codes and messages for good and bad input (typer's test runner)."""
+
+from __future__ import annotations
+
+import json
+
+from typer.testing import CliRunner
+
+from dfcoa_net.cli import app
+
+runner = CliRunner()
+
+
+def test_scenarios_lists_bundled():
+    res = runner.invoke(app, ["scenarios"])
+    assert res.exit_code == 0
+    assert "scenario1" in res.output and "scenario2" in res.output
+
+
+def test_validate_good_and_bad(configs_dir, tmp_path):
+    ok = runner.invoke(app, ["validate", str(configs_dir / "scenario2.toml")])
+    assert ok.exit_code == 0 and "ok" in ok.output
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "b"\nstart = [1, 1]\ngoal = [2, 2]\n[robot]\nbody_radius_m = "big"\n')
+    res = runner.invoke(app, ["validate", str(bad)])
+    assert res.exit_code == 2
+    assert str(bad) in res.output and "robot.body_radius_m" in res.output
+
+
+def test_validate_unreachable_goal_exits_2(tmp_path):
+    p = tmp_path / "walled.toml"
+    p.write_text('name = "w"\nstart = [2, 2]\ngoal = [8, 8]\n[map]\nwidth_m = 10\n'
+                 'height_m = 10\nrects = [[5, 0, 5.5, 10]]\n')
+    res = runner.invoke(app, ["validate", str(p)])
+    assert res.exit_code == 2 and "no path" in res.output
+
+
+def test_plan_json_on_movingai(shared_data):
+    res = runner.invoke(app, ["plan", str(shared_data / "movingai" / "maze-32-32-2.map"),
+                              "--start", "1,1", "--goal", "31,31", "--method", "classic",
+                              "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    assert out["found"] is True and out["path"][0] == [1, 1] and out["path"][-1] == [31, 31]
+
+
+def test_plan_scenario_in_metres_and_bad_point():
+    res = runner.invoke(app, ["plan", "scenario1", "--start", "7,6", "--goal", "30,12", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    assert out["found"] and 23.0 < out["length_m"] < 40.0
+    bad = runner.invoke(app, ["plan", "scenario1", "--start", "7;6", "--goal", "30,12"])
+    assert bad.exit_code == 2 and "--start" in bad.output
