@@ -132,6 +132,10 @@ def simulate(
 
     console.print(console_table(metrics))
     console.print(f"run directory: {run_dir}", highlight=False)
+    if metrics.get("interrupted"):
+        err_console.print(f"interrupted at t = {metrics['ticks'] * sc.dt_s:.1f} s; the figures "
+                          "cover the part that ran")
+        raise typer.Exit(130)
 
 
 @app.command()
@@ -193,7 +197,7 @@ def bench_plan(
     """Improved vs classic A* (and pyastar2d when installed) on scenario and MovingAI maps."""
     from dfcoa_net.run.benches import bench_plan as run
 
-    console.print(run(rows, data_dir), markup=False, highlight=False)
+    typer.echo(run(rows, data_dir))
 
 
 @bench_app.command("mcl")
@@ -201,7 +205,7 @@ def bench_mcl() -> None:
     """MCL update time at 500 and 5000 particles x 120 beams."""
     from dfcoa_net.run.benches import bench_mcl as run
 
-    console.print(run(), markup=False, highlight=False)
+    typer.echo(run())
 
 
 @bench_app.command("lidar")
@@ -209,7 +213,7 @@ def bench_lidar() -> None:
     """World LiDAR time for 4, 16 and 64 robots x 360 beams."""
     from dfcoa_net.run.benches import bench_lidar as run
 
-    console.print(run(), markup=False, highlight=False)
+    typer.echo(run())
 
 
 @bench_app.command("tick")
@@ -222,7 +226,7 @@ def bench_tick(
     from dfcoa_net.run.benches import bench_tick as run
 
     sc, grid = _load(scenario, {"formation.n_agents": agents})
-    console.print(run(sc, grid, sim_s), markup=False, highlight=False)
+    typer.echo(run(sc, grid, sim_s))
 
 
 def main() -> None:

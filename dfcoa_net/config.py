@@ -107,10 +107,15 @@ class PlannerConfig(Strict):
 
     f = g + h * (1 - (alpha/c2) * (R - r)/R) + o, o = (beta/c1) * sum_k 1/max(dist_k, eps).
     ``alpha`` is signed: a negative value raises the heuristic weight above 1 (fewer expansions).
+    ``weight_from`` picks the reference of r in the weight: ``"goal"`` is DESIGN.md's literal
+    r(n) = |n - goal| (the weight ramps towards the goal); ``"start"`` measures r from the start,
+    r(n) = |n - start|, which is Pohl's (1973) dynamic weighting (weight 1 - alpha/c2 at the
+    start, relaxing to 1 at distance R from it).
     """
 
     method: Literal["classic", "improved"] = "improved"
     alpha: Finite = 0.0
+    weight_from: Literal["goal", "start"] = "goal"
     c2: PosFloat = 1.0
     beta: NonNegFloat = 0.0
     c1: PosFloat = 1.0

@@ -68,7 +68,8 @@ def scenario_case(name_or_path: str | Path) -> BenchCase:
 
 def _improved_params(cfg: PlannerConfig) -> dict:
     return {
-        "alpha": cfg.alpha, "c2": cfg.c2, "beta": cfg.beta, "c1": cfg.c1,
+        "alpha": cfg.alpha, "weight_from": cfg.weight_from, "c2": cfg.c2,
+        "beta": cfg.beta, "c1": cfg.c1,
         "influence_radius_m": cfg.influence_radius_m, "eps_m": cfg.eps_m,
         "penalty_in_g": cfg.penalty_in_g, "los_early_exit": cfg.los_early_exit,
         "shorten": cfg.shorten,
@@ -166,6 +167,7 @@ def run_plan_bench(
             for k, v in vals.items():
                 acc.setdefault(k, []).append(float(v))
         row = {"map": name, "kind": kind, "size": f"{blocked.shape[1]}x{blocked.shape[0]}",
+               "alpha": cfg.alpha, "weight_from": cfg.weight_from,
                "plans": len(acc.get("classic_nodes", [])), "field_ms": field_ms,
                "classic_opt_err": worst_opt_err if optimal else math.nan}
         row.update({k: float(np.mean(v)) for k, v in acc.items()})
@@ -182,6 +184,7 @@ def run_plan_bench(
 
 _COLUMNS = [
     ("map", "map", "{}"), ("size", "size", "{}"), ("plans", "plans", "{}"),
+    ("alpha", "α", "{:g}"), ("weight_from", "r from", "{}"),
     ("classic_nodes", "nodes classic", "{:.0f}"), ("improved_nodes", "nodes improved", "{:.0f}"),
     ("nodes_ratio", "nodes i/c", "{:.3f}"),
     ("classic_us", "µs classic", "{:.1f}"), ("improved_us", "µs improved", "{:.1f}"),
@@ -197,7 +200,9 @@ _COLUMNS = [
 
 def format_plan_bench(rows: list[dict]) -> str:
     """Markdown table of ``run_plan_bench`` rows plus a mean-of-ratios line. Lengths and
-    clearances are in cells of each map's planning grid; times are µs per plan."""
+    clearances are in cells of each map's planning grid; times are µs per plan. The columns α
+    and "r from" give the improved planner's alpha and ``weight_from`` ("goal": r = |n - goal|
+    as DESIGN.md prints it; "start": r = |n - start|, Pohl's dynamic weighting)."""
     head = "| " + " | ".join(c[1] for c in _COLUMNS) + " |"
     sep = "|" + "|".join("---" for _ in _COLUMNS) + "|"
     lines = [head, sep]
@@ -217,7 +222,10 @@ def format_plan_bench(rows: list[dict]) -> str:
             summary.append(f"{label} {np.mean(vals):.3f}")
     if summary:
         lines.append("")
-        lines.append("Mean over maps: " + ", ".join(summary) + " (paper: nodes 0.65, time 0.73)")
+        setting = sorted({(r["alpha"], r["weight_from"]) for r in rows if "weight_from" in r})
+        where = "; ".join(f"improved α={a:g}, r from {w}" for a, w in setting)
+        lines.append("Mean over maps: " + ", ".join(summary) + " (paper: nodes 0.65, time 0.73)"
+                     + (f" [{where}]" if where else ""))
     return "\n".join(lines)
 
 
@@ -233,9 +241,13 @@ def main(argv: Sequence[str] | None = None) -> None:
                          "scenario2)")
     for name in ("alpha", "c2", "beta", "c1", "influence_radius_m", "eps_m"):
         ap.add_argument(f"--{name.replace('_', '-')}", type=float, default=None, dest=name)
+    ap.add_argument("--weight-from", choices=("goal", "start"), default=None,
+                    help="what r(n) in the improved weight is measured from: goal (DESIGN.md's "
+                         "literal r = |n - goal|) or start (Pohl's dynamic weighting); default: "
+                         "PlannerConfig's")
     args = ap.parse_args(argv)
     overrides = {k: getattr(args, k) for k in ("alpha", "c2", "beta", "c1",
-                                               "influence_radius_m", "eps_m")
+                                               "influence_radius_m", "eps_m", "weight_from")
                  if getattr(args, k) is not None}
     cfg = PlannerConfig(**overrides)
     scenarios = [scenario_case(s) for s in (args.scenario or ["scenario1", "scenario2"])]

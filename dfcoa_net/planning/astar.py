@@ -11,9 +11,12 @@ orientation does not matter here (the world wrapper in ``world.py`` handles map 
   exactly optimal.
 - improved: f = g + h (1 - (alpha/c2)(R - r)/R) + o, early exit once the expanded node sees the
   goal, diagonals preferred on ties, line-of-sight pruning of the result. alpha is signed: a
-  negative alpha raises the heuristic weight above 1 towards the goal. Measured (see
-  ``dfcoa_net.bench.plan``): only a small negative alpha ever saves nodes, and only on maze-like
-  maps; a positive alpha always costs nodes; most of the saving comes from the early exit.
+  negative alpha raises the heuristic weight above 1. ``weight_from`` picks what r is measured
+  from: "goal" (DESIGN.md's literal r(n) = |n - goal|, the weight ramps up towards the goal) or
+  "start" (Pohl's dynamic weighting: heavy near the start, 1 from distance R on). Measured (see
+  ``dfcoa_net.bench.plan``): with "goal" only a small negative alpha ever saves nodes, and only
+  on maze-like maps; a positive alpha always costs nodes; most of the saving comes from the
+  early exit.
 """
 
 from __future__ import annotations
@@ -32,8 +35,8 @@ from .penalty import obstacle_penalty
 Cell = tuple[int, int]
 
 _IMPROVED_KEYS = frozenset({
-    "alpha", "c2", "beta", "c1", "influence_radius_cells", "influence_radius_m", "eps_cells",
-    "eps_m", "penalty_in_g", "los_early_exit", "shorten", "penalty",
+    "alpha", "weight_from", "c2", "beta", "c1", "influence_radius_cells", "influence_radius_m",
+    "eps_cells", "eps_m", "penalty_in_g", "los_early_exit", "shorten", "penalty",
 })
 _CLASSIC_KEYS = frozenset({"shorten"})
 
@@ -168,18 +171,20 @@ class GridPlanner:
             _check_keys(params, _CLASSIC_KEYS, method)
             alpha_c2, penalty, in_g, los, shorten = 0.0, self._no_penalty, False, False, bool(
                 params.get("shorten", False))
+            ref = g
         elif method == "improved":
             _check_keys(params, _IMPROVED_KEYS, method)
             p = improved_params(params, self.resolution_m)
             alpha_c2 = p["alpha"] / p["c2"]
             penalty = self._penalty_flat(p)
             in_g, los, shorten = p["penalty_in_g"], p["los_early_exit"], p["shorten"]
+            ref = s if p["weight_from"] == "start" else g
         else:
             raise ValueError(f"method must be 'classic' or 'improved', got {method!r}")
 
         t0 = time.perf_counter()
         nodes, expanded, code = kernels.search(self._free, self._moves, self.width, s, g,
-                                               alpha_c2, penalty, in_g, los, shorten)
+                                               alpha_c2, penalty, in_g, los, shorten, ref)
         path = self._cells(nodes)
         seconds = time.perf_counter() - t0
 
@@ -204,6 +209,7 @@ def improved_params(params: dict, resolution_m: float = 1.0) -> dict:
     res = float(resolution_m)
     out = {
         "alpha": float(params.get("alpha", d.alpha)),
+        "weight_from": params.get("weight_from", d.weight_from),
         "c2": float(params.get("c2", d.c2)),
         "beta": float(params.get("beta", d.beta)),
         "c1": float(params.get("c1", d.c1)),
@@ -218,6 +224,8 @@ def improved_params(params: dict, resolution_m: float = 1.0) -> dict:
             raise ValueError(f"give {name}_cells or {name}_m, not both")
         out[f"{name}_cells"] = float(cells) if cells is not None else float(
             default_m if metres is None else metres) / res
+    if out["weight_from"] not in ("goal", "start"):
+        raise ValueError(f"weight_from must be 'goal' or 'start', got {out['weight_from']!r}")
     if out["c2"] <= 0 or out["c1"] <= 0:
         raise ValueError("c1 and c2 must be > 0")
     if out["beta"] < 0 or out["influence_radius_cells"] < 0 or out["eps_cells"] <= 0:
@@ -242,8 +250,8 @@ def plan(blocked: np.ndarray, start: Cell, goal: Cell, method: str = "classic",
 
     ``method="classic"``: exact 8-connected A*; optional ``shorten`` (default False).
     ``method="improved"``: keyword parameters mirror ``PlannerConfig`` (its values are the
-    defaults): ``alpha``, ``c2``, ``beta``, ``c1``, ``influence_radius_cells`` or
-    ``influence_radius_m``, ``eps_cells`` or ``eps_m``, ``penalty_in_g``, ``los_early_exit``,
+    defaults): ``alpha``, ``weight_from``, ``c2``, ``beta``, ``c1``, ``influence_radius_cells``
+    or ``influence_radius_m``, ``eps_cells`` or ``eps_m``, ``penalty_in_g``, ``los_early_exit``,
     ``shorten``; ``resolution_m`` (default 1; a ``GridPlanner`` argument) converts the metre
     values and sets the units of o(n) (see ``penalty.py``); ``penalty`` passes a
     precomputed o(n) field (``GridPlanner.penalty_field``). For many plans on one grid use a

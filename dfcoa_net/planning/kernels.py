@@ -146,14 +146,17 @@ def line_of_sight(free, width, c0, r0, c1, r1) -> bool:
 
 @njit(cache=True)
 def astar(free, moves, width, start, goal, alpha_over_c2, penalty, penalty_in_g,
-          los_early_exit):
+          los_early_exit, weight_ref):
     """Best-first search on the padded flat mask; returns (nodes start..end, expanded, code).
 
     ``moves`` is ``move_mask(free, width)``, cached per grid by the caller.
 
     f(n) = g(n) + w(n) h(n) [+ o(n)], h octile, w(n) = 1 - (alpha/c2) (R - r(n))/R with
-    (R - r)/R clamped to [0, 1] (nodes farther from the goal than the start would otherwise get
-    a weight that can go negative), w clamped at >= 0. ``alpha_over_c2 = 0`` and an empty
+    R = |start - goal|, r(n) = |n - weight_ref| (Euclidean, cells) and (R - r)/R clamped to
+    [0, 1] (nodes farther from the reference than R would otherwise get a weight that can go
+    negative), w clamped at >= 0. ``weight_ref`` is the goal node (DESIGN.md's literal r(n):
+    the weight ramps towards the goal) or the start node (Pohl's dynamic weighting: weight
+    1 - alpha/c2 at the start, 1 from distance R on). ``alpha_over_c2 = 0`` and an empty
     ``penalty`` give classic A*, exactly optimal because octile is consistent. With a non-zero
     alpha or a penalty the heuristic is no longer consistent; as in weighted A*, closed nodes
     are not reopened. ``penalty`` (o(n) per padded node, in cell-cost units) enters f only, or
@@ -166,6 +169,8 @@ def astar(free, moves, width, start, goal, alpha_over_c2, penalty, penalty_in_g,
     sr = start // width
     sc = start - sr * width
     r_start = math.sqrt(float((sr - gr) ** 2 + (sc - gc) ** 2))
+    wr = weight_ref // width
+    wc = weight_ref - wr * width
     weighted = alpha_over_c2 != 0.0 and r_start > 0.0
     has_penalty = penalty.shape[0] > 0
 
@@ -233,7 +238,9 @@ def astar(free, moves, width, start, goal, alpha_over_c2, penalty, penalty_in_g,
                 h = max(dr, dc) + (SQRT2 - 1.0) * min(dr, dc)
                 f = g_new + tie * h
                 if weighted:
-                    frac = (r_start - math.sqrt(float(dr * dr + dc * dc))) / r_start
+                    er = nr - wr  # (er, ec) = (dr, dc) up to sign when weight_ref is the goal
+                    ec = nc - wc
+                    frac = (r_start - math.sqrt(float(er * er + ec * ec))) / r_start
                     frac = min(max(frac, 0.0), 1.0)
                     f += max(1.0 - alpha_over_c2 * frac, 0.0) * h
                 else:
@@ -288,11 +295,11 @@ def prune_path(free, width, path):
 
 @njit(cache=True)
 def search(free, moves, width, start, goal, alpha_over_c2, penalty, penalty_in_g,
-           los_early_exit, shorten):
+           los_early_exit, shorten, weight_ref):
     """``astar`` plus the goal appended after a line-of-sight exit and optional pruning, in one
     compiled call so the Python-side overhead per plan stays a single dispatch."""
     path, expanded, code = astar(free, moves, width, start, goal, alpha_over_c2, penalty,
-                                 penalty_in_g, los_early_exit)
+                                 penalty_in_g, los_early_exit, weight_ref)
     if code == SAW_GOAL:
         full = np.empty(path.shape[0] + 1, dtype=np.int64)
         full[:-1] = path

@@ -137,7 +137,8 @@ class WorldPlanner:
             params = {"shorten": cfg.shorten}
         else:
             params = {
-                "alpha": cfg.alpha, "c2": cfg.c2, "beta": cfg.beta, "c1": cfg.c1,
+                "alpha": cfg.alpha, "weight_from": cfg.weight_from, "c2": cfg.c2,
+                "beta": cfg.beta, "c1": cfg.c1,
                 "influence_radius_m": cfg.influence_radius_m, "eps_m": cfg.eps_m,
                 "penalty_in_g": cfg.penalty_in_g, "los_early_exit": cfg.los_early_exit,
                 "shorten": cfg.shorten,

@@ -43,6 +43,7 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
     m["final_centroid_goal_distance_m"] = final_err if np.isfinite(final_err) else None
     m["goal_reached"] = bool(m["goal_reached"]) and bool(
         final_err <= scenario.leader.goal_radius_m + scenario.metrics.tau_c_m)
+    m["interrupted"] = rec.interrupted
     m["vfh_profile"] = scenario.vfh.profile
     m["formation_shape"] = scenario.formation.shape
     # wall-clock figures stay out of metrics.json (same seed => same bytes); see timing.json

@@ -89,24 +89,28 @@ def run_simulation(
     settle_ticks = int(round(scenario.settle_s / scenario.dt_s))
     goal_tick: int | None = None
     cmds = np.zeros((n, 2))
-    for k in range(scenario.n_ticks):
-        vl = leader.step(k)
-        frames = world.sense()
-        statuses = {}
-        cmds[:] = 0.0
-        for f in frames:
-            cmd, st = fleet.agents[f.agent_id - 1].step(f, vl)
-            cmds[f.agent_id - 1] = (cmd.v_mps, cmd.w_radps)
-            statuses[f.agent_id] = st
-        poses_before = world.poses.copy()
-        alive = world.alive.copy()
-        truth = world.step(cmds)
-        rec.append(k * scenario.dt_s, poses_before, truth.twists, alive, vl, statuses, cmds,
-                   truth.collisions)
-        if progress is not None:
-            progress((k + 1) * scenario.dt_s, scenario.duration_s)
-        if vl.goal_reached and goal_tick is None:
-            goal_tick = k
-        if goal_tick is not None and k - goal_tick >= settle_ticks:
-            break
+    try:
+        for k in range(scenario.n_ticks):
+            vl = leader.step(k)
+            frames = world.sense()
+            statuses = {}
+            cmds[:] = 0.0
+            for f in frames:
+                cmd, st = fleet.agents[f.agent_id - 1].step(f, vl)
+                cmds[f.agent_id - 1] = (cmd.v_mps, cmd.w_radps)
+                statuses[f.agent_id] = st
+            poses_before = world.poses.copy()
+            alive = world.alive.copy()
+            truth = world.step(cmds)
+            rec.append(k * scenario.dt_s, poses_before, truth.twists, alive, vl, statuses, cmds,
+                       truth.collisions)
+            if progress is not None:
+                progress((k + 1) * scenario.dt_s, scenario.duration_s)
+            if vl.goal_reached and goal_tick is None:
+                goal_tick = k
+            if goal_tick is not None and k - goal_tick >= settle_ticks:
+                break
+    except KeyboardInterrupt:
+        # Ctrl-C ends the run, not the recording: what was simulated is kept and reported
+        rec.interrupted = True
     return rec.finish(MODES)

@@ -45,6 +45,7 @@ class Recording:
     cmd: list | np.ndarray = field(default_factory=list)  # (T, N, 2)
     collisions: list = field(default_factory=list)  # (tick, agent index, kind)
     mode_names: tuple[str, ...] = ()
+    interrupted: bool = False  # the run was stopped (Ctrl-C) before its end
 
     @classmethod
     def empty(cls, scenario, n_agents: int, seed: int, offsets, plan: WorldPlan, run_mode: str):
@@ -99,7 +100,8 @@ class Recording:
         meta = {"scenario_name": self.scenario_name, "n_agents": self.n_agents,
                 "seed": self.seed, "run_mode": self.run_mode, "dt_s": self.dt_s,
                 "plan_stats": self.plan_stats, "mode_names": list(self.mode_names),
-                "collisions": [list(c) for c in self.collisions]}
+                "collisions": [list(c) for c in self.collisions],
+                "interrupted": self.interrupted}
         arrays = {k: getattr(self, k) for k in self._ARRAYS}
         tmp = Path(path).with_suffix(".tmp.npz")
         np.savez_compressed(tmp, meta=np.array(json.dumps(meta)), **arrays)
@@ -117,4 +119,5 @@ class Recording:
         rec.mode = mode_arr
         rec.mode_names = tuple(meta["mode_names"])
         rec.collisions = [tuple(c) for c in meta["collisions"]]
+        rec.interrupted = bool(meta.get("interrupted", False))
         return rec

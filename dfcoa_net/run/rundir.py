@@ -78,6 +78,8 @@ def simulate_to_dir(scenario: Scenario, grid: OccupancyGrid, run_dir: Path,
                              progress=lambda t, total: bar.update(task, completed=t))
         bar.update(task, completed=scenario.duration_s)
     wall_s = time.perf_counter() - t0
+    if rec.ticks == 0:
+        raise KeyboardInterrupt  # stopped before the first tick: nothing to report
     rec.save(run_dir / "arrays.npz")
     metrics = write_outputs(rec, grid, scenario, run_dir, plots=plots)
     timing = {"wall_s": wall_s, "sim_s": rec.ticks * scenario.dt_s, "ticks": rec.ticks,

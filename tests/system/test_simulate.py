@@ -7,8 +7,10 @@ larger fleets in other shapes. Each subprocess has a timeout; nothing outlives i
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -55,6 +57,28 @@ def test_same_seed_same_metrics_and_report_rebuild(configs_dir, tmp_path):
     assert (tmp_path / "a" / "metrics.json").read_bytes() == outs[0]
     assert (tmp_path / "a" / "plots" / "trajectories.png").stat().st_size > 10_000
     assert "| FCE (RMS) |" in (tmp_path / "a" / "report.md").read_text()
+
+
+def test_ctrl_c_keeps_what_ran(tmp_path):
+    run = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", "simulate", "scenario1",
+                             "--out", str(run), "--no-plots"], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (run / "scenario.toml").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(3.0)  # a few seconds of simulation
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=30)
+    assert proc.returncode == 130, err[-2000:]
+    m = json.loads((run / "metrics.json").read_text())
+    assert m["interrupted"] is True and 0 < m["ticks"] < 1200
+    assert (run / "arrays.npz").exists() and (run / "report.md").exists()
 
 
 def test_bad_scenario_exits_2_and_writes_nothing(tmp_path):

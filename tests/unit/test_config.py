@@ -91,3 +91,17 @@ def test_overrides_validate():
     with pytest.raises(ValueError):
         s.with_overrides(**{"formation.n_agents": 0})
     assert math.isclose(s.with_overrides(dt_s=0.05).dt_s, 0.05)
+
+
+def test_faults_parse_and_reject_bad_targets(tmp_path):
+    p = _write(tmp_path, 'name="f"\nstart=[1,1]\ngoal=[2,2]\n'
+                         '[[faults]]\nkind="kill"\ntarget="agent2"\nat_s=30\n'
+                         '[[faults]]\nkind="delay"\ntarget="agent1"\nat_s=10\nuntil_s=60\n'
+                         'delay_ms=200\njitter_ms=50\n')
+    sc, _ = load_scenario(p)
+    assert [f.kind for f in sc.faults] == ["kill", "delay"]
+    assert sc.faults[1].delay_ms == 200 and sc.faults[1].until_s == 60
+    p = _write(tmp_path, 'name="f"\nstart=[1,1]\ngoal=[2,2]\n'
+                         '[[faults]]\nkind="kill"\ntarget="robot7"\nat_s=30\n')
+    with pytest.raises(ConfigError, match=r"faults\.0\.target: String should match"):
+        load_scenario(p)

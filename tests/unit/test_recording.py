@@ -1,0 +1,33 @@
+"""The engine's recording: a short in-process run, saved and loaded back unchanged."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dfcoa_net.config import load_scenario
+from dfcoa_net.maps import grid_from_config
+from dfcoa_net.run.analysis import run_metrics
+from dfcoa_net.run.engine import run_simulation
+from dfcoa_net.run.recording import Recording
+
+
+def test_short_run_records_and_round_trips(configs_dir, tmp_path):
+    sc, base = load_scenario(configs_dir / "scenario2.toml")
+    sc = sc.with_overrides(duration_s=3.0)
+    grid = grid_from_config(sc.map, base)
+    rec = run_simulation(sc, grid)
+    assert rec.ticks == 30 and rec.poses.shape == (30, 4, 3) and rec.cmd.shape == (30, 4, 2)
+    # agents start on their slots: tick 0 has the VL pose plus the rotated offsets
+    vl = rec.vl_pose[0]
+    c, s = np.cos(vl[2]), np.sin(vl[2])
+    slots = vl[:2] + rec.offsets @ np.array([[c, s], [-s, c]])
+    np.testing.assert_allclose(rec.poses[0, :, :2], slots, atol=1e-12)
+    assert set(rec.mode_names[m] for m in np.unique(rec.mode)) <= set(rec.mode_names)
+    rec.save(tmp_path / "arrays.npz")
+    back = Recording.load(tmp_path / "arrays.npz")
+    for name in Recording._ARRAYS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(rec, name))
+    assert back.collisions == rec.collisions and back.mode_names == rec.mode_names
+    m1, _ = run_metrics(rec, grid, sc)
+    m2, _ = run_metrics(back, grid, sc)
+    assert m1 == m2 and m1["ticks"] == 30
