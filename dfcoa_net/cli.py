@@ -43,7 +43,8 @@ class VfhProfile(StrEnum):
 
 
 def _fail(msg: str, code: int = 2) -> typer.Exit:
-    err_console.print(f"[red]error:[/red] {msg}", highlight=False)
+    # soft_wrap: a long path in the message must stay on one line for grep and for tests
+    err_console.print(f"[red]error:[/red] {msg}", highlight=False, soft_wrap=True)
     return typer.Exit(code)
 
 

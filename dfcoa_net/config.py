@@ -111,11 +111,17 @@ class PlannerConfig(Strict):
     r(n) = |n - goal| (the weight ramps towards the goal); ``"start"`` measures r from the start,
     r(n) = |n - start|, which is Pohl's (1973) dynamic weighting (weight 1 - alpha/c2 at the
     start, relaxing to 1 at distance R from it).
+
+    Defaults (measured by ``dfcoa-net bench plan``): the literal goal-referenced form saves no
+    nodes for either sign of alpha; the start-referenced form with alpha = -0.5 gives about 0.44x
+    classic's nodes and 0.71x its time with paths within ~2% of shortened classic A*, so that is
+    the default. beta = 0: the obstacle term adds nodes (it is a clearance control, and the
+    leader's inflation already gives the clearance).
     """
 
     method: Literal["classic", "improved"] = "improved"
-    alpha: Finite = 0.0
-    weight_from: Literal["goal", "start"] = "goal"
+    alpha: Finite = -0.5
+    weight_from: Literal["goal", "start"] = "start"
     c2: PosFloat = 1.0
     beta: NonNegFloat = 0.0
     c1: PosFloat = 1.0

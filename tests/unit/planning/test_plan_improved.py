@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from plan_reference import segment_free
 
+from dfcoa_net.config import PlannerConfig
 from dfcoa_net.maps import load_movingai_blocked, load_movingai_scen
 from dfcoa_net.planning import GridPlanner, obstacle_penalty, plan
 
@@ -37,8 +38,10 @@ def test_paths_are_collision_free(shared_data, name, step, params):
         for a, b in zip(res.path, res.path[1:], strict=False):
             assert segment_free(blocked, a, b), (name, row, a, b)
         assert gp.path_visible(res.path)
-        # any-angle shortening can beat the grid optimum, weighting can lose a little
-        assert res.length <= 1.1 * row["optimal_length"] + 1e-9
+        # any-angle shortening can beat the grid optimum; a heuristic weight w <= 1 - alpha/c2
+        # bounds the loss (weighted A*: length <= w * optimal)
+        alpha = params.get("alpha", PlannerConfig().alpha)
+        assert res.length <= max(1.1, 1.0 - alpha) * row["optimal_length"] + 1e-9
         # a segment through free cells stays at least half a cell from any blocked centre
         assert res.min_clearance_cells >= 0.5 - 1e-9
 
