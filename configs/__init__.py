@@ -1,1 +1,1 @@
-"""Bundled scenario files, maps and experiment sweeps (installed as package data)."""
+"""Bundled scenario files and their figures (installed as package data ``dfcoa_net.configs``)."""

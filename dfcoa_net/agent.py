@@ -15,6 +15,7 @@ in the map, and in a featureless corridor a formation's bodies otherwise drag th
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -26,6 +27,7 @@ from dfcoa_net.control.neighbours import detect_neighbours
 from dfcoa_net.control.squeeze import squeeze_slot
 from dfcoa_net.control.vfh import SafetyFilter
 from dfcoa_net.localization import Mcl
+from dfcoa_net.localization.motion import apply_odometry_increment
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.state import AgentStatus, Command, SensorFrame, VLState, wrap_angle
 
@@ -33,6 +35,9 @@ MODES = ("formation", "avoid", "safe_stop", "no_leader", "lost")
 
 
 class AgentCore:
+    """One agent's state between ticks: its MCL filter, its safety layer's hysteresis, the last
+    estimate and odometry (for the prediction) and the last command (for braking)."""
+
     def __init__(
         self,
         agent_id: int,
@@ -70,30 +75,69 @@ class AgentCore:
         est = self.mcl.step(sensors.odom_pose, ranges, sensors.angle_min_rad,
                             sensors.angle_increment_rad)
         self._last_est, self._last_odom = est.pose, np.asarray(sensors.odom_pose, dtype=float)
+        # the safety layer works in the frame of the new estimate (DESIGN.md section 6): move the
+        # detections by this tick's MCL correction, a rigid transform, instead of detecting twice
+        points, neighbours, unknown = (_reframe(a, predicted, est.pose) for a in (
+            det.points_map, det.neighbours, det.unknown_points))
+
         e_x = e_y = 0.0
-        steer = float(est.pose[2])
         if vl is None or sensors.stamp_s - vl.stamp_s > sc.timeouts.vl_timeout_s:
-            # No fresh reference: brake at the wheel limit's pace, never a burst (section 6).
-            mode = "no_leader"
-            v = _toward_zero(self._last_cmd[0], sc.controller.max_speed_mps * sc.dt_s * 2)
-            w = 0.0
+            reason = "no_leader"  # no fresh reference (section 6)
+        elif math.sqrt(max(est.cov[0, 0] + est.cov[1, 1], 0.0)) > sc.mcl.lost_std_m:
+            reason = "lost"  # the estimate is too uncertain to steer by
         else:
+            reason = None
+        if reason is None:
             slot = squeeze_slot(self.slot, vl.pose, vl.twist, self._grid,
                                 sc.robot.body_radius_m, sc.formation)
             target = slot_targets(vl.pose, slot[None, :])[0]
             law = formation_law(est.pose, vl.pose, vl.twist, slot, sc.controller)
             e_x, e_y = law.e_x, law.e_y
-            out = self.safety.step(est.pose, det.points_map, det.neighbours, det.unknown_points,
-                                   law.v, law.w, target)
-            v, w, mode, steer = out.v, out.w, out.mode, out.steer_rad
+            v_req, w_req = law.v, law.w
+        else:
+            # brake to rest at max_decel_mps2, never a burst; the safety layer still applies
+            v_req = _toward_zero(self._last_cmd[0], sc.controller.max_decel_mps2 * sc.dt_s)
+            w_req = 0.0
+            heading = np.array([math.cos(est.pose[2]), math.sin(est.pose[2])])
+            target = est.pose[:2] + heading
+        out = self.safety.step(est.pose, points, neighbours, unknown, v_req, w_req, target)
+        v, w, steer = out.v, out.w, out.steer_rad
+        mode = out.mode if reason is None else reason
         self._last_cmd = np.array([v, w])
         compute_s = time.perf_counter() - t0
         cmd = Command(self.agent_id, sensors.tick, self._seq, float(v), float(w), compute_s)
         self._seq += 1
         status = AgentStatus(self.agent_id, sensors.tick, est.pose.copy(), est.cov.copy(),
                              float(e_x), float(e_y), mode, int(est.n_particles),
-                             det.neighbours.copy(), float(steer), compute_s)
+                             neighbours.copy(), float(steer), compute_s)
         return cmd, status
+
+
+def _reframe(points: np.ndarray, old_pose: np.ndarray, new_pose: np.ndarray) -> np.ndarray:
+    """Map-frame points seen from ``old_pose``, re-expressed as seen from ``new_pose``."""
+    if len(points) == 0 or np.array_equal(old_pose, new_pose):
+        return points
+    d = new_pose[2] - old_pose[2]
+    c, s = math.cos(d), math.sin(d)
+    rel = points - old_pose[:2]
+    return np.column_stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]]
+                           ) + new_pose[:2]
+
+
+def _predict(est: np.ndarray, odom_prev: np.ndarray | None, odom: np.ndarray) -> np.ndarray:
+    """The last estimate moved by the odometry increment since (the first tick: unchanged)."""
+    return est if odom_prev is None else apply_odometry_increment(est, odom_prev, odom)
+
+
+def _reframe(points: np.ndarray, old_pose: np.ndarray, new_pose: np.ndarray) -> np.ndarray:
+    """Map-frame points seen from ``old_pose``, re-expressed as seen from ``new_pose``."""
+    if len(points) == 0 or np.array_equal(old_pose, new_pose):
+        return points
+    d = new_pose[2] - old_pose[2]
+    c, s = math.cos(d), math.sin(d)
+    rel = points - old_pose[:2]
+    return np.column_stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]]
+                           ) + new_pose[:2]
 
 
 def _predict(est: np.ndarray, odom_prev: np.ndarray | None, odom: np.ndarray) -> np.ndarray:

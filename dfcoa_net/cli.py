@@ -13,9 +13,16 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from pydantic import ValidationError
 from rich.console import Console
 
-from dfcoa_net.config import ConfigError, bundled_scenarios, load_scenario, resolve_scenario
+from dfcoa_net.config import (
+    ConfigError,
+    bundled_scenarios,
+    format_validation_error,
+    load_scenario,
+    resolve_scenario,
+)
 from dfcoa_net.maps import MapError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -59,8 +66,9 @@ def _load(name_or_path: str, overrides: dict):
         grid = grid_from_config(scenario.map, base)
     except (ConfigError, MapError) as exc:
         raise _fail(str(exc)) from exc
-    except Exception as exc:  # pydantic errors from overrides
-        raise _fail(f"{name_or_path}: {exc}") from exc
+    except ValidationError as exc:  # a command-line override that the scenario rejects
+        raise _fail(format_validation_error(f"{name_or_path} (with command-line options)",
+                                            exc)) from exc
     return scenario, grid
 
 
@@ -119,11 +127,15 @@ def simulate(
     if shape is not None:
         overrides["formation.shape"] = shape.value
     if vfh_profile is not None:
-        overrides["vfh"] = {"profile": vfh_profile.value}
+        overrides["vfh.profile"] = vfh_profile.value
     from dfcoa_net.leader import PlanningError
     from dfcoa_net.run.engine import StartPoseError
 
     sc, grid = _load(scenario, overrides)
+    if sc.faults:
+        err_console.print(f"note: {len(sc.faults)} [[faults]] in {scenario} are not executed: "
+                          "simulate runs in one process; faults need the networked run",
+                          highlight=False, soft_wrap=True)
     run_dir = out or default_run_dir(sc.name)
     try:
         metrics = simulate_to_dir(sc, grid, run_dir, seed=seed, plots=plots, console=console)
@@ -192,13 +204,24 @@ def plan(
 @bench_app.command("plan")
 def bench_plan(
     rows: Annotated[int, typer.Option(min=1, help="Rows per MovingAI .scen file.")] = 50,
+    repeats: Annotated[int, typer.Option(min=1, help="Runs per query (fastest kept).")] = 3,
     data_dir: Annotated[str | None, typer.Option(help="MovingAI folder (default: "
                                                  "shared/data/movingai beside the repo).")] = None,
+    pyastar: Annotated[bool, typer.Option(help="Also time pyastar2d (bench extra).")] = True,
+    alpha: Annotated[float | None, typer.Option(help="Improved A*'s alpha.")] = None,
+    beta: Annotated[float | None, typer.Option(help="Improved A*'s beta (o(n) term).")] = None,
+    weight_from: Annotated[str | None, typer.Option(help="goal (DESIGN.md's literal r) or "
+                                                    "start (Pohl's ramp).")] = None,
 ) -> None:
     """Improved vs classic A* (and pyastar2d when installed) on scenario and MovingAI maps."""
     from dfcoa_net.run.benches import bench_plan as run
 
-    typer.echo(run(rows, data_dir))
+    try:
+        text = run(rows, data_dir, repeats, pyastar, alpha=alpha, beta=beta,
+                   weight_from=weight_from)
+    except (ValidationError, FileNotFoundError) as exc:
+        raise _fail(str(exc)) from exc
+    typer.echo(text)
 
 
 @bench_app.command("mcl")

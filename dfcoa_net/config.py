@@ -61,6 +61,9 @@ class RobotConfig(Strict):
 
 
 class LidarConfig(Strict):
+    """The simulated 2-D LiDAR (DESIGN.md section 4): beams over the field of view, range limits,
+    Gaussian range noise and dropout."""
+
     num_beams: Annotated[int, Field(ge=8, le=4096)] = 360
     fov_rad: Annotated[float, Field(gt=0, le=2 * math.pi)] = 2 * math.pi
     range_min_m: NonNegFloat = 0.12
@@ -133,6 +136,9 @@ class PlannerConfig(Strict):
 
 
 class LeaderConfig(Strict):
+    """The virtual leader (DESIGN.md section 5; paper Tables 3-4): pure pursuit along the
+    improved-A* plan on the map inflated by ``plan_inflation_m``."""
+
     desired_speed_mps: PosFloat = 0.3
     lookahead_m: PosFloat = 0.9
     max_angular_speed_radps: PosFloat = 1.5
@@ -169,6 +175,7 @@ class ControllerConfig(Strict):
     max_speed_mps: PosFloat = 0.6
     max_angular_speed_radps: PosFloat = 1.5
     allow_reverse: bool = False
+    max_decel_mps2: PosFloat = 0.6  # braking to rest in no_leader / lost
 
 
 _VFH_PROFILES: dict[str, dict[str, Any]] = {
@@ -214,7 +221,8 @@ class VfhConfig(Strict):
     @classmethod
     def _apply_profile(cls, data: Any) -> Any:
         data = dict(data or {})
-        base = _VFH_PROFILES.get(data.get("profile", "paper"), {})
+        # an unknown profile falls back to paper's values, so the one error is the profile's
+        base = _VFH_PROFILES.get(data.get("profile", "paper"), _VFH_PROFILES["paper"])
         return {**base, **data}
 
     @model_validator(mode="after")
@@ -249,6 +257,8 @@ class MclConfig(Strict):
     # split each map cell u x u before the distance transform: 1 is the paper's model (error
     # floor ~5 cm at 0.1 m cells), 2 measured ~2.3 cm at the same update cost
     likelihood_upsample: Annotated[int, Field(ge=1, le=4)] = 1
+    # the agent stops (mode ``lost``) while its position std sqrt(var_x + var_y) exceeds this
+    lost_std_m: PosFloat = 0.5
 
     @model_validator(mode="after")
     def _limits(self) -> MclConfig:
@@ -260,6 +270,10 @@ class MclConfig(Strict):
 
 
 class TimeoutConfig(Strict):
+    """Staleness limits. ``vl_timeout_s`` is applied by every agent (``no_leader``); the
+    command and sensor timeouts act where messages can go missing, i.e. in the networked
+    world and agent processes."""
+
     cmd_timeout_s: PosFloat = 0.5
     vl_timeout_s: PosFloat = 0.5
     sensor_timeout_s: PosFloat = 0.5
@@ -294,6 +308,10 @@ class MetricsConfig(Strict):
 
 # --------------------------------------------------------------------------- scenario
 class Scenario(Strict):
+    """One experiment: map, start and goal, fleet, every algorithm's parameters, time, seed,
+    disturbances and the fault schedule (``faults`` are executed by the supervisor of the
+    networked run; the in-process ``simulate`` has no processes to fault)."""
+
     name: str
     description: str = ""
     notes: str = ""
@@ -323,15 +341,30 @@ class Scenario(Strict):
         return int(round(self.duration_s / self.dt_s))
 
     def with_overrides(self, **changes: Any) -> Scenario:
-        """A validated copy with dotted-path overrides, e.g. ``{"formation.n_agents": 8}``."""
+        """A validated copy with dotted-path overrides, e.g. ``{"formation.n_agents": 8}``.
+
+        ``{"vfh.profile": "tuned"}`` switches profile: values equal to the old profile's are
+        dropped so the new profile's take their place, values set on top of it are kept.
+        """
         data = self.model_dump()
+        if "vfh.profile" in changes:
+            old = _VFH_PROFILES[self.vfh.profile]
+            data["vfh"] = {k: v for k, v in data["vfh"].items() if not (k in old and old[k] == v)}
         for dotted, value in changes.items():
             node = data
             *parents, leaf = dotted.split(".")
             for p in parents:
-                node = node[p]
+                node = node.setdefault(p, {})
             node[leaf] = value
         return Scenario.model_validate(data)
+
+    @model_validator(mode="after")
+    def _disturbed_agents_exist(self) -> Scenario:
+        for i, d in enumerate(self.disturbances):
+            if d.agent > self.formation.n_agents:
+                raise ValueError(f"disturbances.{i}.agent: no agent {d.agent} "
+                                 f"(formation.n_agents = {self.formation.n_agents})")
+        return self
 
 
 def bundled_scenarios() -> dict[str, Path]:
@@ -384,8 +417,4 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
     if sc.map.path and not Path(sc.map.path).is_absolute():
         # resolve now, so a resolved scenario written into a run directory still finds its map
         sc = sc.with_overrides(**{"map.path": str((p.parent / sc.map.path).resolve())})
-    for i, d in enumerate(sc.disturbances):
-        if d.agent > sc.formation.n_agents:
-            raise ConfigError(f"{p}: disturbances.{i}.agent: no agent {d.agent} "
-                              f"(formation.n_agents = {sc.formation.n_agents})")
     return sc, p.parent.resolve()

@@ -27,8 +27,12 @@ class PlanningError(RuntimeError):
 
 def make_plan(scenario: Scenario, grid: OccupancyGrid) -> WorldPlan:
     lc = scenario.leader
-    wp = plan_world(grid, scenario.start, scenario.goal, lc.planner, lc.plan_inflation_m,
-                    lc.plan_resolution_m)
+    try:
+        wp = plan_world(grid, scenario.start, scenario.goal, lc.planner, lc.plan_inflation_m,
+                        lc.plan_resolution_m)
+    except ValueError as exc:  # start or goal blocked, off the map, or with no free cell near
+        raise PlanningError(f"{scenario.name}: {exc} (fields 'start' / 'goal', "
+                            f"leader.plan_inflation_m = {lc.plan_inflation_m})") from exc
     if not wp.stats.found or len(wp.waypoints) < 2:
         raise PlanningError(
             f"{scenario.name}: no path from {tuple(scenario.start)} to {tuple(scenario.goal)} "
@@ -44,6 +48,8 @@ def initial_heading(scenario: Scenario, waypoints: np.ndarray) -> float:
 
 
 class VirtualLeader:
+    """The VL's state between ticks: its pose, its pure-pursuit follower and the goal flag."""
+
     def __init__(self, scenario: Scenario, plan: WorldPlan, pose: np.ndarray | None = None):
         lc = scenario.leader
         self._dt_s = scenario.dt_s

@@ -129,10 +129,6 @@ class OccupancyGrid:
         return cls(raw[::-1].copy(), cell_m, (0.0, 0.0), source=str(path))
 
     @classmethod
-    def from_ros_yaml(cls, path: str | Path) -> OccupancyGrid:
-        return load_ros_map(path)
-
-    @classmethod
     def from_shapes(
         cls,
         width_m: float,
@@ -246,7 +242,11 @@ def _read_pgm(path: Path) -> np.ndarray:
 
 
 def load_ros_map(path: str | Path) -> OccupancyGrid:
-    """ROS map_server YAML + image. Unknown cells (between the thresholds) count as blocked."""
+    """ROS map_server YAML + image. Unknown cells (between the thresholds) count as blocked.
+
+    The origin's yaw must be 0 (map_server's maps are axis-aligned; a rotated origin is refused
+    rather than silently ignored).
+    """
     import yaml  # map_server's metadata is YAML; PyYAML is only needed for this loader
 
     p = Path(path)
@@ -257,6 +257,9 @@ def load_ros_map(path: str | Path) -> OccupancyGrid:
     for key in ("image", "resolution", "origin"):
         if key not in meta:
             raise MapError(f"{p}: field '{key}' is missing")
+    origin = list(meta["origin"]) + [0.0] * 3
+    if abs(float(origin[2])) > 1e-9:
+        raise MapError(f"{p}: field 'origin': a yaw of {origin[2]} is not supported (only 0)")
     img_path = (p.parent / meta["image"]).resolve()
     try:
         img = _read_pgm(img_path)

@@ -22,9 +22,9 @@ Choices the contract leaves open (documented once here):
   are defined (at least one live UGV).
 - RMS velocities are per UGV over the ticks it is live, then averaged over UGVs (DESIGN.md).
 - Risk: ordered pairs i != j as Eq. (11) is written, so one pair at distance d contributes
-  2 * lambda1 / d^2 and R_n = min(1, R d_crit^2) reaches 1 at sqrt(2) d_crit (0.707 m) and is
-  saturated at d_crit; one obstacle component at d_crit scores exactly 1. d_ik is the distance
-  from UGV i's centre to the nearest cell boundary of component k, counted within
+  2 * lambda1 / d^2; with the default lambda1 = 0.5 one pair at d_crit scores exactly 1
+  (R_n = min(1, R d_crit^2)), as does one obstacle component at d_crit (lambda2 = 1). d_ik is
+  the distance from UGV i's centre to the nearest cell boundary of component k, counted within
   ``risk_sensing_range_m`` (inclusive). Risk and the minimum inter-vehicle distance use live
   UGVs only (a dead body that is hit still shows up in the collision count).
 - Obstacle clearance is centre to the nearest blocked cell boundary or map edge (not minus the
@@ -162,13 +162,18 @@ def fste(t_s: np.ndarray, e_c: np.ndarray, window_s: float) -> np.ndarray:
         return (csum[hi] - csum[lo]) / (cnt[hi] - cnt[lo])
 
 
-def stability_pct(fste_m, e_s_m, tau_c_m: float, tau_s_m: float) -> float:
-    """Share (%) of ticks with FStE <= tau_c and E_s <= tau_s; nan when no tick counts."""
+def stable_ticks(fste_m, e_s_m, tau_c_m: float, tau_s_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(counted, stable) masks: ticks where both are defined, and those within both limits."""
     fste_m, e_s_m = np.asarray(fste_m, dtype=float), np.asarray(e_s_m, dtype=float)
     counted = np.isfinite(fste_m) & np.isfinite(e_s_m)
+    return counted, counted & (fste_m <= tau_c_m) & (e_s_m <= tau_s_m)
+
+
+def stability_pct(fste_m, e_s_m, tau_c_m: float, tau_s_m: float) -> float:
+    """Share (%) of ticks with FStE <= tau_c and E_s <= tau_s; nan when no tick counts."""
+    counted, stable = stable_ticks(fste_m, e_s_m, tau_c_m, tau_s_m)
     if not counted.any():
         return math.nan
-    stable = counted & (fste_m <= tau_c_m) & (e_s_m <= tau_s_m)
     return 100.0 * stable.sum() / counted.sum()
 
 
@@ -337,8 +342,7 @@ def compute_metrics(
         lat = lat[window_mask(np.asarray(latency_t_s, dtype=float).ravel(), window)]
     reached, t_goal = (None, math.nan) if goal_xy is None else goal_progress(
         run.t_s, run.vl_pose, goal_xy, goal_radius_m)
-    stable = (np.isfinite(w["fste"]) & np.isfinite(w["e_s"]) & (w["fste"] <= cfg.tau_c_m)
-              & (w["e_s"] <= cfg.tau_s_m))
+    _, stable = stable_ticks(w["fste"], w["e_s"], cfg.tau_c_m, cfg.tau_s_m)
     sel_t = run.t_s[sel]
     return {
         "scenario": scenario, "seed": seed, "mode": mode,

@@ -1,7 +1,7 @@
 """The plain data that flows between the pure cores: sensors, VL state, commands, status, truth.
 
 These frozen dataclasses are what the world, leader and agent *step* functions consume and
-produce. The network layer (``dfcoa_net.net``) encodes exactly these, so the in-process engine and
+produce. The network layer (next milestone) will encode exactly these, so the in-process engine and
 the multi-process system run the same code on the same values.
 
 Conventions: SI units, angles CCW from +x wrapped to (-pi, pi]; poses are float64 ``(3,)``
@@ -11,6 +11,7 @@ inside ``range_max_m`` is ``+inf`` and a dropped beam is ``nan`` (REP-117).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +22,12 @@ def wrap_angle(a):
     w = np.mod(np.asarray(a, dtype=float) + np.pi, 2 * np.pi) - np.pi
     w = np.where(w == -np.pi, np.pi, w)
     return float(w) if np.ndim(w) == 0 else w
+
+
+def wrap_angle_scalar(a: float) -> float:
+    """``wrap_angle`` for one float, at math-module speed (for per-step scalar code)."""
+    w = math.remainder(a, 2.0 * math.pi)
+    return math.pi if w == -math.pi else w
 
 
 @dataclass(frozen=True)

@@ -61,6 +61,8 @@ def saturate_wheels(wheels_radps: np.ndarray, max_wheel_speed_radps: float) -> n
 def integrate_unicycle(poses: np.ndarray, twists: np.ndarray, dt_s: float) -> np.ndarray:
     """Exact pose after holding twist (v, omega) for ``dt_s``: poses (N, 3), twists (N, 2).
 
+    One robot works too: pose (3,) and twist (2,) give a (3,) pose.
+
     A constant twist drives a circular arc; its chord has length
     ``v dt * sin(dtheta/2) / (dtheta/2)`` and points along ``theta + dtheta/2``. Written with
     ``np.sinc`` this has no branch and no loss of precision at omega -> 0 (the straight-line
@@ -71,6 +73,16 @@ def integrate_unicycle(poses: np.ndarray, twists: np.ndarray, dt_s: float) -> np
     ds_m = twists[..., 0] * dt_s
     dtheta_rad = twists[..., 1] * dt_s
     return compose_increment(poses, ds_m, dtheta_rad)
+
+
+def arc_poses(pose: np.ndarray, twist: np.ndarray, durations_s: np.ndarray) -> np.ndarray:
+    """Poses (T, 3) reached from one pose (3,) by holding one twist (2,) for each of the
+    durations (T,): ``integrate_unicycle`` over an array of durations, e.g. to predict a
+    trajectory over a horizon."""
+    pose = np.asarray(pose, dtype=float).reshape(1, 3)
+    v, w = (float(c) for c in np.asarray(twist, dtype=float).reshape(2))
+    t = np.asarray(durations_s, dtype=float).reshape(-1)
+    return compose_increment(pose, v * t, w * t)
 
 
 def compose_increment(poses: np.ndarray, ds_m: np.ndarray, dtheta_rad: np.ndarray) -> np.ndarray:

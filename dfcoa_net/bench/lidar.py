@@ -2,7 +2,7 @@
 
 Owns ``run_lidar_bench`` (times ``LidarModel.scan`` for several fleet sizes, a fixed-step ray
 march baseline in the same run, and one whole ``WorldSim.sense`` + ``step``), ``format_lidar_bench``
-(a Markdown table) and ``main`` (the command line).
+(a Markdown table); ``dfcoa-net bench lidar`` runs it.
 
 The map is scenario sized: 35 m x 35 m at 0.1 m with border walls and twelve boxes. Robots are
 placed at random free poses (clear of obstacles and of each other), with a fresh pose set for
@@ -15,7 +15,6 @@ scans and reported as a ratio. Targets from the brief: 4 robots x 360 beams <= 2
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 
@@ -126,22 +125,3 @@ def format_lidar_bench(rows: list[dict]) -> str:
         lines.append(f"| {r['case']} | {r['robots']} | {r['beams']} | {r['samples']} | "
                      f"{r['mean_ms']:.2f} | {r['p90_ms']:.2f} | {base} | {ratio} |")
     return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description="World LiDAR time (robots x beams) and world tick.")
-    ap.add_argument("--robots", type=int, nargs="+", default=[4, 16, 64])
-    ap.add_argument("--beams", type=int, default=360)
-    ap.add_argument("--scans", type=int, default=100)
-    ap.add_argument("--warmup", type=int, default=10)
-    ap.add_argument("--baseline-scans", type=int, default=3)
-    ap.add_argument("--world-ticks", type=int, default=200)
-    ap.add_argument("--seed", type=int, default=0)
-    a = ap.parse_args(argv)
-    rows = run_lidar_bench(tuple(a.robots), a.beams, a.scans, a.warmup, a.baseline_scans,
-                           a.world_ticks, a.seed)
-    print(format_lidar_bench(rows))
-
-
-if __name__ == "__main__":
-    main()

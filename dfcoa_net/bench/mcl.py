@@ -1,7 +1,7 @@
 """MCL update-time benchmark (paper Algorithm 3 at NumBeams = 120; DESIGN.md section 6 "MCL").
 
 Owns ``run_mcl_bench`` (times full ``Mcl.step`` updates and the scan likelihood alone at forced
-particle counts), ``format_mcl_bench`` (a Markdown table) and ``main`` (the command line).
+particle counts) and ``format_mcl_bench`` (a Markdown table); ``dfcoa-net bench mcl`` runs it.
 
 Every timed step is a real update: the robot drives a straight line through a scenario-sized
 map (35 m x 35 m at 0.1 m) so each tick's odometry exceeds the update thresholds, and the scan is
@@ -15,7 +15,6 @@ is reported as a speed-up ratio against the vectorised likelihood.
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 
@@ -154,22 +153,3 @@ def format_mcl_bench(rows: list[dict]) -> str:
     for r in rows:
         lines.append("| " + " | ".join(f.format(r[k]) for _, k, f in _COLUMNS) + " |")
     return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description="MCL update time (particles x 120 beams).")
-    ap.add_argument("--particles", type=int, nargs="+", default=[500, 5000])
-    ap.add_argument("--updates", type=int, default=300)
-    ap.add_argument("--warmup", type=int, default=20)
-    ap.add_argument("--baseline-updates", type=int, default=3)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--no-adaptive", action="store_true", help="skip the KLD-sampling row")
-    ap.add_argument("--upsample", type=int, default=1, help="likelihood-field cell split")
-    a = ap.parse_args(argv)
-    rows = run_mcl_bench(tuple(a.particles), a.updates, a.warmup, a.baseline_updates, a.seed,
-                         adaptive=not a.no_adaptive, upsample=a.upsample)
-    print(format_mcl_bench(rows))
-
-
-if __name__ == "__main__":
-    main()

@@ -1,6 +1,7 @@
 """Planner benchmark: improved vs classic A* vs pyastar2d (DESIGN.md section 5; paper Eq. 12-13).
 
-Owns ``run_plan_bench`` (measure), ``format_plan_bench`` (Markdown table) and ``main`` (CLI).
+Owns ``run_plan_bench`` (measure) and ``format_plan_bench`` (Markdown table);
+``dfcoa-net bench plan`` runs it.
 Every planner runs in the same process on the same queries, interleaved, each query repeated
 and the fastest repeat kept, so machine noise hits all of them alike. Per-map work (padding,
 move mask, the o(n) field, pyastar2d's weight array) is done before timing; the o(n)
@@ -17,7 +18,6 @@ The paper claims about 0.65x nodes and 0.73x time for improved vs classic A*; me
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from collections.abc import Iterable, Sequence
@@ -32,12 +32,12 @@ from ..planning import GridPlanner, WorldPlanner, path_length, snap_to_free, war
 
 
 def default_data_dir() -> Path:
-    """``shared/data/movingai`` beside the repository (as the tests find it), else /work."""
+    """``shared/data/movingai`` beside the repository (where CI and a checkout lay it)."""
     repo = Path(__file__).resolve().parents[2]
-    for cand in (repo.parent / "shared", repo.parent.parent / "shared", Path("/work/shared")):
+    for cand in (repo.parent / "shared", repo.parent.parent / "shared"):
         if (cand / "data" / "movingai").is_dir():
             return cand / "data" / "movingai"
-    return Path("/work/shared/data/movingai")
+    raise FileNotFoundError("no shared/data/movingai beside the repository: pass --data-dir")
 
 
 @dataclass(frozen=True)
@@ -227,36 +227,3 @@ def format_plan_bench(rows: list[dict]) -> str:
         lines.append("Mean over maps: " + ", ".join(summary) + " (paper: nodes 0.65, time 0.73)"
                      + (f" [{where}]" if where else ""))
     return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data-dir", default=None, help="MovingAI directory (default: "
-                    "shared/data/movingai beside the repository)")
-    ap.add_argument("--rows", type=int, default=50, help=".scen rows per map (evenly spaced)")
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--no-pyastar", action="store_true")
-    ap.add_argument("--scenario", action="append", default=None,
-                    help="scenario file or bundled name (repeatable; default: scenario1, "
-                         "scenario2)")
-    for name in ("alpha", "c2", "beta", "c1", "influence_radius_m", "eps_m"):
-        ap.add_argument(f"--{name.replace('_', '-')}", type=float, default=None, dest=name)
-    ap.add_argument("--weight-from", choices=("goal", "start"), default=None,
-                    help="what r(n) in the improved weight is measured from: goal (DESIGN.md's "
-                         "literal r = |n - goal|) or start (Pohl's dynamic weighting); default: "
-                         "PlannerConfig's")
-    args = ap.parse_args(argv)
-    overrides = {k: getattr(args, k) for k in ("alpha", "c2", "beta", "c1",
-                                               "influence_radius_m", "eps_m", "weight_from")
-                 if getattr(args, k) is not None}
-    cfg = PlannerConfig(**overrides)
-    scenarios = [scenario_case(s) for s in (args.scenario or ["scenario1", "scenario2"])]
-    rows = run_plan_bench(rows_per_map=args.rows, scenarios=scenarios, planner=cfg,
-                          repeats=args.repeats, use_pyastar=not args.no_pyastar,
-                          data_dir=args.data_dir)
-    print(f"improved A*: {cfg.model_dump()}")
-    print(format_plan_bench(rows))
-
-
-if __name__ == "__main__":
-    main()

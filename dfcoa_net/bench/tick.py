@@ -16,31 +16,22 @@ from dfcoa_net.maps import OccupancyGrid
 
 
 def run_tick_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float = 90.0) -> dict:
-    from dfcoa_net.run.engine import build_fleet
+    from dfcoa_net.run.engine import build_fleet, step_tick
 
     n = scenario.formation.n_agents
     t_build = time.perf_counter()
     fleet = build_fleet(scenario, grid, n, scenario.seed)
     build_s = time.perf_counter() - t_build
-    parts = {"leader": [], "sense": [], "agents": [], "world_step": [], "tick": []}
+    names = ("leader", "sense", "agents", "world_step")
+    parts: dict[str, list[float]] = {name: [] for name in (*names, "tick")}
     ticks = int(round(sim_s / scenario.dt_s))
-    cmds = np.zeros((n, 2))
     t_run = time.perf_counter()
     for k in range(ticks):
-        t0 = time.perf_counter()
-        vl = fleet.leader.step(k)
-        t1 = time.perf_counter()
-        frames = fleet.world.sense()
-        t2 = time.perf_counter()
-        cmds[:] = 0.0
-        for f in frames:
-            cmd, _ = fleet.agents[f.agent_id - 1].step(f, vl)
-            cmds[f.agent_id - 1] = (cmd.v_mps, cmd.w_radps)
-        t3 = time.perf_counter()
-        fleet.world.step(cmds)
-        t4 = time.perf_counter()
-        for name, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0), strict=True):
-            parts[name].append(dt * 1e3)
+        marks: list[float] = []
+        step_tick(fleet, k, marks)
+        for name, a, b in zip(names, marks[:-1], marks[1:], strict=True):
+            parts[name].append((b - a) * 1e3)
+        parts["tick"].append((marks[-1] - marks[0]) * 1e3)
     run_s = time.perf_counter() - t_run
     return {"agents": n, "ticks": ticks, "sim_s": ticks * scenario.dt_s, "build_s": build_s,
             "run_s": run_s, "parts_ms": {k: (float(np.mean(v)), float(np.percentile(v, 90)))

@@ -4,10 +4,8 @@ neighbour detection from the agent's own scan (DESIGN.md section 6). No I/O, no 
 
 from dfcoa_net.control.formation import slot_offsets, slot_targets
 from dfcoa_net.control.law import (
-    LawBatch,
     LawOutput,
     formation_law,
-    formation_law_batch,
     lyapunov,
     saturate,
 )
@@ -15,7 +13,6 @@ from dfcoa_net.control.neighbours import Detections, detect_neighbours
 from dfcoa_net.control.vfh import FilterOutput, SafetyFilter, VfhResult, VfhStar
 
 __all__ = [
-    "Detections", "FilterOutput", "LawBatch", "LawOutput", "SafetyFilter", "VfhResult", "VfhStar",
-    "detect_neighbours", "formation_law", "formation_law_batch", "lyapunov", "saturate",
-    "slot_offsets", "slot_targets",
+    "Detections", "FilterOutput", "LawOutput", "SafetyFilter", "VfhResult", "VfhStar",
+    "detect_neighbours", "formation_law", "lyapunov", "saturate", "slot_offsets", "slot_targets",
 ]

@@ -25,7 +25,6 @@ the two differ by the rotation R(theta_l) only, so |e| is the same.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,18 +46,6 @@ class LawOutput:
     @property
     def saturated(self) -> bool:
         return self.v != self.v_raw or self.w != self.w_raw
-
-
-@dataclass(frozen=True)
-class LawBatch:
-    """The vectorised variant's result: every field is an (N,) array."""
-
-    v: np.ndarray
-    w: np.ndarray
-    e_x: np.ndarray
-    e_y: np.ndarray
-    v_raw: np.ndarray
-    w_raw: np.ndarray
 
 
 def tracking_point(pose: np.ndarray, d_m: float) -> np.ndarray:
@@ -96,22 +83,21 @@ def lyapunov(e) -> float | np.ndarray:
     return float(v) if np.ndim(v) == 0 else v
 
 
-def saturate(v, w, cfg: ControllerConfig):
+def saturate(v: float, w: float, cfg: ControllerConfig) -> tuple[float, float]:
     """Clip reverse (unless allowed), then scale (v, w) by one factor into their limits.
 
-    Works on scalars and arrays; a common factor keeps the turning direction and the direction
-    of the tracking point's motion.
+    A common factor keeps the turning direction and the direction of the tracking point's
+    motion. Plain floats (no numpy overhead: it runs on the per-tick single-agent path).
     """
-    v = np.asarray(v, dtype=float)
-    w = np.asarray(w, dtype=float)
-    if not cfg.allow_reverse:
-        v = np.maximum(v, 0.0)
-    with np.errstate(divide="ignore"):
-        scale = np.minimum.reduce([
-            np.ones_like(v),
-            cfg.max_speed_mps / np.abs(v),
-            cfg.max_angular_speed_radps / np.abs(w),
-        ])
+    if not cfg.allow_reverse and v < 0.0:
+        v = 0.0
+    scale = 1.0
+    if abs(v) > cfg.max_speed_mps:
+        scale = cfg.max_speed_mps / abs(v)
+    if abs(w) * scale > cfg.max_angular_speed_radps:
+        scale = cfg.max_angular_speed_radps / abs(w)
+    if scale == 1.0:
+        return v, w
     return v * scale, w * scale
 
 
@@ -136,41 +122,5 @@ def formation_law(pose, vl_pose, vl_twist, slot, cfg: ControllerConfig) -> LawOu
     v_raw, w_raw, e_x, e_y = _raw(x, y, th, xl, yl, thl, float(vl_twist[0]), float(vl_twist[1]),
                                   float(slot[0]), float(slot[1]), cfg)
     v_raw, w_raw = float(v_raw), float(w_raw)
-    v, w = _saturate_scalar(v_raw, w_raw, cfg)
-    return LawOutput(v, w, float(e_x), float(e_y), v_raw, w_raw)
-
-
-def formation_law_batch(poses, vl_pose, vl_twist, slots, cfg: ControllerConfig) -> LawBatch:
-    """The law for N agents at once: poses (N, 3), one VL pose (3,) and twist (2,), slots (N, 2)."""
-    p = np.asarray(poses, dtype=float)
-    s = np.asarray(slots, dtype=float)
-    v_raw, w_raw, e_x, e_y = _raw(p[:, 0], p[:, 1], p[:, 2], float(vl_pose[0]), float(vl_pose[1]),
-                                  float(vl_pose[2]), float(vl_twist[0]), float(vl_twist[1]),
-                                  s[:, 0], s[:, 1], cfg)
     v, w = saturate(v_raw, w_raw, cfg)
-    return LawBatch(v, w, e_x, e_y, v_raw, w_raw)
-
-
-def _saturate_scalar(v: float, w: float, cfg: ControllerConfig) -> tuple[float, float]:
-    """``saturate`` without numpy overhead, for the per-tick single-agent path."""
-    if not cfg.allow_reverse and v < 0.0:
-        v = 0.0
-    scale = 1.0
-    if abs(v) > cfg.max_speed_mps:
-        scale = cfg.max_speed_mps / abs(v)
-    if abs(w) * scale > cfg.max_angular_speed_radps:
-        scale = cfg.max_angular_speed_radps / abs(w)
-    if scale == 1.0:
-        return v, w
-    return v * scale, w * scale
-
-
-def unicycle_step(pose: np.ndarray, v: float, w: float, dt_s: float) -> np.ndarray:
-    """Exact arc integration of the unicycle over dt (a helper for tests and simulations)."""
-    x, y, th = (float(c) for c in pose)
-    if abs(w) < 1e-9:
-        return np.array([x + v * dt_s * math.cos(th), y + v * dt_s * math.sin(th), th])
-    th2 = th + w * dt_s
-    r = v / w
-    return np.array([x + r * (math.sin(th2) - math.sin(th)), y - r * (math.cos(th2) - math.cos(th)),
-                     math.atan2(math.sin(th2), math.cos(th2))])
+    return LawOutput(v, w, float(e_x), float(e_y), v_raw, w_raw)

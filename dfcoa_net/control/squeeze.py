@@ -14,6 +14,7 @@ import numpy as np
 
 from dfcoa_net.config import FormationConfig
 from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.world.kinematics import arc_poses
 
 
 def squeeze_slot(
@@ -28,15 +29,8 @@ def squeeze_slot(
     if cfg.squeeze_horizon_s <= 0 or abs(slot[1]) < 1e-9:
         return np.asarray(slot, dtype=float)
     taus = np.linspace(0.0, cfg.squeeze_horizon_s, cfg.squeeze_samples)
-    v, w = float(vl_twist[0]), float(vl_twist[1])
-    th = vl_pose[2] + w * taus
-    # straight-line limit of the unicycle arc avoids dividing by a tiny omega
-    if abs(w) > 1e-6:
-        px = vl_pose[0] + v / w * (np.sin(th) - np.sin(vl_pose[2]))
-        py = vl_pose[1] - v / w * (np.cos(th) - np.cos(vl_pose[2]))
-    else:
-        px = vl_pose[0] + v * taus * np.cos(vl_pose[2])
-        py = vl_pose[1] + v * taus * np.sin(vl_pose[2])
+    vl_path = arc_poses(vl_pose, vl_twist, taus)  # (T, 3) predicted VL poses
+    px, py, th = vl_path[:, 0], vl_path[:, 1], vl_path[:, 2]
     kappas = np.linspace(1.0, cfg.squeeze_min_factor, cfg.squeeze_steps)
     sx, sy = float(slot[0]), float(slot[1]) * kappas  # (K,)
     c, s = np.cos(th)[:, None], np.sin(th)[:, None]  # (T, 1)

@@ -245,7 +245,7 @@ class SafetyFilter:
         self.avoiding = False
 
     def _static_mask(self, rel_all: np.ndarray, rel_nb: np.ndarray) -> np.ndarray:
-        """Enlargement mask of the points that do not lie on a detected neighbour's body."""
+        """Swept mask of the points that do not lie on a detected neighbour's body."""
         if len(rel_nb) and len(rel_all):
             d2 = ((rel_all[:, None, :] - rel_nb[None, :, :]) ** 2).sum(axis=-1)
             rel_all = rel_all[~(d2 < (self.r_m + self.cfg.unexplained_m) ** 2).any(axis=1)]

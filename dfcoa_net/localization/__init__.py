@@ -12,6 +12,7 @@ from dfcoa_net.localization.likelihood_field import (
 )
 from dfcoa_net.localization.mcl import Mcl, MclEstimate, weighted_pose_stats
 from dfcoa_net.localization.motion import (
+    apply_odometry_increment,
     odometry_deltas,
     odometry_noise_std,
     sample_odometry_motion,
@@ -29,6 +30,7 @@ __all__ = [
     "LikelihoodWorkspace",
     "Mcl",
     "MclEstimate",
+    "apply_odometry_increment",
     "kld_bin_keys",
     "kld_bound",
     "kld_sample_count",

@@ -25,7 +25,6 @@ filter itself ran.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,14 +35,14 @@ from dfcoa_net.localization.likelihood_field import (
     LikelihoodWorkspace,
     scan_range_limits_m,
 )
-from dfcoa_net.localization.motion import sample_odometry_motion, wrap_scalar
+from dfcoa_net.localization.motion import apply_odometry_increment, sample_odometry_motion
 from dfcoa_net.localization.resampling import (
     kld_sample_count,
     kld_z_quantile,
     low_variance_resample,
 )
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.state import wrap_angle
+from dfcoa_net.state import wrap_angle, wrap_angle_scalar
 
 
 @dataclass(frozen=True)
@@ -85,16 +84,6 @@ def _as_pose(pose, what: str) -> np.ndarray:
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise ValueError(f"{what} must be a finite (3,) [x, y, theta]")
     return p
-
-
-def _compose_relative(est: np.ndarray, odom_ref: np.ndarray, odom: np.ndarray) -> np.ndarray:
-    """``est`` moved by the odometry increment odom_ref -> odom (expressed in the robot frame)."""
-    c0, s0 = math.cos(odom_ref[2]), math.sin(odom_ref[2])
-    dx, dy = odom[0] - odom_ref[0], odom[1] - odom_ref[1]
-    fx, fy = c0 * dx + s0 * dy, -s0 * dx + c0 * dy  # increment in the robot frame at odom_ref
-    c, s = math.cos(est[2]), math.sin(est[2])
-    return np.array([est[0] + c * fx - s * fy, est[1] + s * fx + c * fy,
-                     wrap_scalar(est[2] + odom[2] - odom_ref[2])])
 
 
 class Mcl:
@@ -185,10 +174,10 @@ class Mcl:
         odom = _as_pose(odom_pose, "odom_pose")
         if self._odom_ref is not None:
             dx, dy = odom[0] - self._odom_ref[0], odom[1] - self._odom_ref[1]
-            dth = wrap_scalar(odom[2] - self._odom_ref[2])
+            dth = wrap_angle_scalar(odom[2] - self._odom_ref[2])
             tx, ty, tth = self._thresholds
             if not (abs(dx) > tx or abs(dy) > ty or abs(dth) > tth):
-                pose = _compose_relative(self._est_pose, self._odom_ref, odom)
+                pose = apply_odometry_increment(self._est_pose, self._odom_ref, odom)
                 return MclEstimate(pose, self._est_cov.copy(), self.n_particles, False)
             self._particles = sample_odometry_motion(
                 self._particles, self._odom_ref, odom, self.cfg.motion_noise, self._rng)

@@ -20,13 +20,21 @@ import math
 
 import numpy as np
 
-from dfcoa_net.state import wrap_angle
+from dfcoa_net.state import wrap_angle, wrap_angle_scalar
 
 
-def wrap_scalar(a: float) -> float:
-    """``state.wrap_angle`` for one float, at math-module speed (it runs several times a step)."""
-    w = math.remainder(a, 2 * math.pi)
-    return math.pi if w == -math.pi else w
+def apply_odometry_increment(pose, odom_prev, odom) -> np.ndarray:
+    """``pose`` (3,) moved by the odometry increment ``odom_prev`` -> ``odom`` (both (3,), odom
+    frame): the increment is expressed in the robot frame at ``odom_prev`` and composed onto
+    ``pose``; the heading is wrapped to (-pi, pi]. Returns a new (3,) array."""
+    x, y, th = (float(v) for v in pose)
+    x0, y0, t0 = (float(v) for v in odom_prev)
+    x1, y1, t1 = (float(v) for v in odom)
+    c0, s0 = math.cos(t0), math.sin(t0)
+    dx, dy = x1 - x0, y1 - y0
+    fx, fy = c0 * dx + s0 * dy, -s0 * dx + c0 * dy  # increment in the robot frame at odom_prev
+    c, s = math.cos(th), math.sin(th)
+    return np.array([x + c * fx - s * fy, y + s * fx + c * fy, wrap_angle_scalar(th + t1 - t0)])
 
 
 def odometry_deltas(prev_pose: np.ndarray, pose: np.ndarray,
@@ -38,8 +46,9 @@ def odometry_deltas(prev_pose: np.ndarray, pose: np.ndarray,
     x0, y0, t0 = (float(v) for v in prev_pose)
     x1, y1, t1 = (float(v) for v in pose)
     trans = math.hypot(x1 - x0, y1 - y0)
-    rot1 = wrap_scalar(math.atan2(y1 - y0, x1 - x0) - t0) if trans >= min_translation_m else 0.0
-    rot2 = wrap_scalar(t1 - t0 - rot1)
+    rot1 = (wrap_angle_scalar(math.atan2(y1 - y0, x1 - x0) - t0)
+            if trans >= min_translation_m else 0.0)
+    rot2 = wrap_angle_scalar(t1 - t0 - rot1)
     return rot1, trans, rot2
 
 

@@ -6,11 +6,10 @@ leader calls (``plan_world``, ``WorldPlanner``) and the pure-pursuit follower (`
 
 from .astar import GridPlanner, PlanResult, path_length, plan, warmup
 from .penalty import obstacle_penalty
-from .pursuit import PurePursuit, wrap_angle
+from .pursuit import PurePursuit
 from .world import WorldPlan, WorldPlanner, coarsen, plan_world, snap_to_free
 
 __all__ = [
     "GridPlanner", "PlanResult", "PurePursuit", "WorldPlan", "WorldPlanner", "coarsen",
     "obstacle_penalty", "path_length", "plan", "plan_world", "snap_to_free", "warmup",
-    "wrap_angle",
 ]

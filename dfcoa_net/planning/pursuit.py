@@ -15,11 +15,7 @@ import math
 
 import numpy as np
 
-
-def wrap_angle(a: float) -> float:
-    """Wrap to (-pi, pi]."""
-    w = math.remainder(a, 2.0 * math.pi)
-    return math.pi if w == -math.pi else w
+from dfcoa_net.state import wrap_angle_scalar
 
 
 class PurePursuit:
@@ -94,7 +90,7 @@ class PurePursuit:
         if self.goal_radius_m is not None and self.reached(pose, self.goal_radius_m):
             return 0.0, 0.0, target
         dx, dy = target[0] - x, target[1] - y
-        alpha = wrap_angle(math.atan2(dy, dx) - th) if (dx or dy) else 0.0
+        alpha = wrap_angle_scalar(math.atan2(dy, dx) - th) if (dx or dy) else 0.0
         v = self.desired_speed_mps
         w = 2.0 * v * math.sin(alpha) / self.lookahead_m
         w = min(max(w, -self.max_angular_speed_radps), self.max_angular_speed_radps)

@@ -43,6 +43,8 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
     m["final_centroid_goal_distance_m"] = final_err if np.isfinite(final_err) else None
     m["goal_reached"] = bool(m["goal_reached"]) and bool(
         final_err <= scenario.leader.goal_radius_m + scenario.metrics.tau_c_m)
+    if not m["goal_reached"]:
+        m["time_to_goal_s"] = None  # one meaning of "goal": the formation, not only the VL
     m["interrupted"] = rec.interrupted
     m["vfh_profile"] = scenario.vfh.profile
     m["formation_shape"] = scenario.formation.shape

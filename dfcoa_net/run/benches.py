@@ -24,13 +24,17 @@ def bench_tick(scenario: Scenario, grid: OccupancyGrid, sim_s: float) -> str:
     return format_tick_bench(run_tick_bench(scenario, grid, sim_s))
 
 
-def bench_plan(rows_per_map: int, data_dir: str | None = None) -> str:
+def bench_plan(rows_per_map: int, data_dir: str | None = None, repeats: int = 3,
+               use_pyastar: bool = True, **planner_overrides) -> str:
     """Classic vs improved A* (and pyastar2d when installed) on the bundled scenarios' maps and
-    the MovingAI maps, with the scenario's planner settings (improved A* as the leader uses it)."""
+    the MovingAI maps; improved A* as the leader's config has it unless overridden."""
     from dfcoa_net.bench.plan import format_plan_bench, run_plan_bench, scenario_case
 
     sc, _ = load_scenario(resolve_scenario("scenario1"))
-    rows = run_plan_bench(rows_per_map=rows_per_map, planner=sc.leader.planner,
+    cfg = sc.leader.planner.model_copy(update={k: v for k, v in planner_overrides.items()
+                                               if v is not None})
+    cfg = type(cfg).model_validate(cfg.model_dump())  # validate the overrides
+    rows = run_plan_bench(rows_per_map=rows_per_map, planner=cfg, repeats=repeats,
                           scenarios=[scenario_case(n) for n in ("scenario1", "scenario2")],
-                          data_dir=data_dir)
-    return f"improved A*: {sc.leader.planner.model_dump()}\n" + format_plan_bench(rows)
+                          use_pyastar=use_pyastar, data_dir=data_dir)
+    return f"improved A*: {cfg.model_dump()}\n" + format_plan_bench(rows)

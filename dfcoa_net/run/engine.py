@@ -9,6 +9,7 @@ reproduce its ``metrics.json`` exactly, so every random stream is seeded from (s
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -22,6 +23,7 @@ from dfcoa_net.localization import LikelihoodField
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.planning import WorldPlan
 from dfcoa_net.run.recording import Recording
+from dfcoa_net.state import AgentStatus, TruthFrame, VLState
 from dfcoa_net.world.sim import WorldSim
 
 
@@ -73,6 +75,45 @@ def build_fleet(scenario: Scenario, grid: OccupancyGrid, n_agents: int, seed: in
     return Fleet(scenario, grid, plan, offsets, world, leader, agents)
 
 
+@dataclass
+class Tick:
+    vl: VLState
+    statuses: dict[int, AgentStatus]
+    cmds: np.ndarray  # (N, 2) applied commands (zero for dead robots)
+    poses_before: np.ndarray  # (N, 3) truth at the start of the tick
+    alive: np.ndarray  # (N,)
+    truth: TruthFrame  # after the world integrated
+
+
+def step_tick(fleet: Fleet, k: int, marks: list[float] | None = None) -> Tick:
+    """One lockstep tick (DESIGN.md section 3): VL(k) -> sensors(k) -> every cmd(k) -> integrate.
+
+    ``marks``, when given, receives a ``perf_counter`` stamp before and after each phase (the
+    tick benchmark's breakdown); the run itself never reads a clock.
+    """
+    _mark(marks)
+    vl = fleet.leader.step(k)
+    _mark(marks)
+    frames = fleet.world.sense()
+    _mark(marks)
+    cmds = np.zeros((len(fleet.agents), 2))
+    statuses = {}
+    for f in frames:
+        cmd, st = fleet.agents[f.agent_id - 1].step(f, vl)
+        cmds[f.agent_id - 1] = (cmd.v_mps, cmd.w_radps)
+        statuses[f.agent_id] = st
+    _mark(marks)
+    poses_before, alive = fleet.world.poses.copy(), fleet.world.alive.copy()
+    truth = fleet.world.step(cmds)
+    _mark(marks)
+    return Tick(vl, statuses, cmds, poses_before, alive, truth)
+
+
+def _mark(marks: list[float] | None) -> None:
+    if marks is not None:
+        marks.append(time.perf_counter())
+
+
 def run_simulation(
     scenario: Scenario,
     grid: OccupancyGrid,
@@ -85,28 +126,16 @@ def run_simulation(
     seed = scenario.seed if seed is None else seed
     fleet = build_fleet(scenario, grid, n, seed)
     rec = Recording.empty(scenario, n, seed, fleet.offsets, fleet.plan, run_mode="simulate")
-    world, leader = fleet.world, fleet.leader
     settle_ticks = int(round(scenario.settle_s / scenario.dt_s))
     goal_tick: int | None = None
-    cmds = np.zeros((n, 2))
     try:
         for k in range(scenario.n_ticks):
-            vl = leader.step(k)
-            frames = world.sense()
-            statuses = {}
-            cmds[:] = 0.0
-            for f in frames:
-                cmd, st = fleet.agents[f.agent_id - 1].step(f, vl)
-                cmds[f.agent_id - 1] = (cmd.v_mps, cmd.w_radps)
-                statuses[f.agent_id] = st
-            poses_before = world.poses.copy()
-            alive = world.alive.copy()
-            truth = world.step(cmds)
-            rec.append(k * scenario.dt_s, poses_before, truth.twists, alive, vl, statuses, cmds,
-                       truth.collisions)
+            t = step_tick(fleet, k)
+            rec.append(k * scenario.dt_s, t.poses_before, t.truth.twists, t.alive, t.vl,
+                       t.statuses, t.cmds, t.truth.collisions)
             if progress is not None:
                 progress((k + 1) * scenario.dt_s, scenario.duration_s)
-            if vl.goal_reached and goal_tick is None:
+            if t.vl.goal_reached and goal_tick is None:
                 goal_tick = k
             if goal_tick is not None and k - goal_tick >= settle_ticks:
                 break

@@ -51,3 +51,23 @@ def test_plan_scenario_in_metres_and_bad_point():
     assert out["found"] and 23.0 < out["length_m"] < 40.0
     bad = runner.invoke(app, ["plan", "scenario1", "--start", "7;6", "--goal", "30,12"])
     assert bad.exit_code == 2 and "--start" in bad.output
+
+
+def test_simulate_rejects_a_start_inside_an_obstacle(tmp_path):
+    p = tmp_path / "blocked.toml"
+    p.write_text('name = "b"\nstart = [5.2, 5]\ngoal = [8, 8]\n[map]\nwidth_m = 10\n'
+                 'height_m = 10\nrects = [[5, 0, 5.5, 10]]\n')
+    res = runner.invoke(app, ["simulate", str(p), "--out", str(tmp_path / "run"), "--no-plots"])
+    assert res.exit_code == 2 and "'start'" in res.output
+
+
+def test_agents_option_is_checked_against_the_disturbances(tmp_path):
+    # scenario 2 disturbs a1; with its disturbance moved to a4, --agents 2 must be refused
+    res = runner.invoke(app, ["simulate", "scenario2", "--agents", "0"])
+    assert res.exit_code == 2
+    p = tmp_path / "d.toml"
+    p.write_text('name = "d"\nstart = [2, 2]\ngoal = [8, 8]\n[map]\nwidth_m = 10\n'
+                 'height_m = 10\n[[disturbances]]\nagent = 4\n')
+    res = runner.invoke(app, ["simulate", str(p), "--agents", "2", "--out", str(tmp_path / "r")])
+    assert res.exit_code == 2
+    assert "disturbances.0.agent: no agent 4" in res.output and "command-line" in res.output

@@ -105,3 +105,19 @@ def test_faults_parse_and_reject_bad_targets(tmp_path):
                          '[[faults]]\nkind="kill"\ntarget="robot7"\nat_s=30\n')
     with pytest.raises(ConfigError, match=r"faults\.0\.target: String should match"):
         load_scenario(p)
+
+
+def test_switching_vfh_profile_keeps_values_set_on_top():
+    s = Scenario(name="x", start=(0, 0), goal=(1, 1), vfh={"profile": "paper", "alpha": 3.0})
+    t = s.with_overrides(**{"vfh.profile": "tuned"})
+    assert t.vfh.profile == "tuned" and t.vfh.num_sectors == VfhConfig(profile="tuned").num_sectors
+    assert t.vfh.d_safe_m == VfhConfig(profile="tuned").d_safe_m
+    assert t.vfh.alpha == 3.0  # set on top of the old profile: kept
+
+
+def test_unknown_vfh_profile_is_one_clear_error(tmp_path):
+    p = _write(tmp_path, 'name="b"\nstart=[1,1]\ngoal=[2,2]\n[vfh]\nprofile="fast"\n')
+    with pytest.raises(ConfigError) as ei:
+        load_scenario(p)
+    lines = str(ei.value).splitlines()
+    assert len(lines) == 1 and "vfh.profile" in lines[0] and "'paper' or 'tuned'" in lines[0]

@@ -22,7 +22,9 @@ def test_short_run_records_and_round_trips(configs_dir, tmp_path):
     c, s = np.cos(vl[2]), np.sin(vl[2])
     slots = vl[:2] + rec.offsets @ np.array([[c, s], [-s, c]])
     np.testing.assert_allclose(rec.poses[0, :, :2], slots, atol=1e-12)
-    assert set(rec.mode_names[m] for m in np.unique(rec.mode)) <= set(rec.mode_names)
+    # every recorded mode is a real one (index -1 would mean a status with an unknown mode)
+    assert rec.mode.min() >= 0 and rec.mode.max() < len(rec.mode_names)
+    assert rec.mode_names[int(rec.mode[0, 0])] == "formation"
     rec.save(tmp_path / "arrays.npz")
     back = Recording.load(tmp_path / "arrays.npz")
     for name in Recording._ARRAYS:

@@ -10,14 +10,13 @@ from hypothesis import strategies as st
 from dfcoa_net.config import ControllerConfig
 from dfcoa_net.control.law import (
     formation_law,
-    formation_law_batch,
     l_dot,
     lyapunov,
     relative_position,
     saturate,
     tracking_point,
-    unicycle_step,
 )
+from dfcoa_net.world.kinematics import integrate_unicycle
 
 UNSAT = ControllerConfig(max_speed_mps=1e3, max_angular_speed_radps=1e3, allow_reverse=True)
 
@@ -32,8 +31,8 @@ def _simulate(cfg, start, slot, vl_twist_fn, dt, t_end, vl0=(0.0, 0.0, 0.3)):
         log["V"].append(lyapunov([o.e_x, o.e_y]))
         log["sat"].append(o.saturated)
         log["e"].append((o.e_x, o.e_y))
-        p = unicycle_step(p, o.v, o.w, dt)
-        vl = unicycle_step(vl, tw[0], tw[1], dt)
+        p = integrate_unicycle(p, (o.v, o.w), dt)
+        vl = integrate_unicycle(vl, tw, dt)
     return {k: np.array(v) for k, v in log.items()}
 
 
@@ -48,8 +47,8 @@ def test_l_dot_matches_finite_differences_along_trajectory():
     for k in range(len(ts)):
         poses.append(p)
         vls.append(vl)
-        p = unicycle_step(p, *tw_f[k], dt)
-        vl = unicycle_step(vl, *tw_l[k], dt)
+        p = integrate_unicycle(p, tw_f[k], dt)
+        vl = integrate_unicycle(vl, tw_l[k], dt)
     poses, vls = np.array(poses), np.array(vls)
     ls = relative_position(poses, vls, d)
     closed = l_dot(poses, vls, tw_f, tw_l, d)
@@ -119,7 +118,8 @@ def test_v_dot_matches_lyapunov_derivative():
     slot = np.array([-1.0, 1.0])
     h = 1e-5
     o = formation_law(pose, vl, tw, slot, cfg)
-    o2 = formation_law(unicycle_step(pose, o.v, o.w, h), unicycle_step(vl, *tw, h), tw, slot, cfg)
+    o2 = formation_law(integrate_unicycle(pose, (o.v, o.w), h), integrate_unicycle(vl, tw, h),
+                       tw, slot, cfg)
     v_dot = (lyapunov([o2.e_x, o2.e_y]) - lyapunov([o.e_x, o.e_y])) / h
     expected = -cfg.k1 * o.e_x**2 - cfg.k2 * o.e_y**2
     assert v_dot == pytest.approx(expected, rel=1e-3)
@@ -136,19 +136,6 @@ def test_saturation_keeps_turning_direction_and_ratio():
     assert v == pytest.approx(-0.6) and w == pytest.approx(0.3)
     v, w = saturate(0.2, 0.1, cfg)
     assert (v, w) == (0.2, 0.1)
-
-
-def test_scalar_and_batch_agree():
-    rng = np.random.default_rng(3)
-    cfg = ControllerConfig()
-    poses = np.column_stack([rng.uniform(-3, 3, (20, 2)), rng.uniform(-3, 3, 20)])
-    slots = rng.uniform(-2, 2, (20, 2))
-    vl, tw = np.array([0.5, -0.3, 1.1]), np.array([0.3, -0.2])
-    b = formation_law_batch(poses, vl, tw, slots, cfg)
-    for i in range(20):
-        o = formation_law(poses[i], vl, tw, slots[i], cfg)
-        np.testing.assert_allclose([b.v[i], b.w[i], b.e_x[i], b.e_y[i], b.v_raw[i], b.w_raw[i]],
-                                   [o.v, o.w, o.e_x, o.e_y, o.v_raw, o.w_raw], atol=1e-12)
 
 
 def test_tracking_point_geometry():

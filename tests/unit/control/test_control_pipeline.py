@@ -15,9 +15,9 @@ from dfcoa_net.control import (
     slot_offsets,
     slot_targets,
 )
-from dfcoa_net.control.law import unicycle_step
 from dfcoa_net.control.squeeze import squeeze_slot
 from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.world.kinematics import integrate_unicycle
 
 W, H = 40.0, 30.0
 WALLS = [(0, 0, W, 0.2), (0, H - 0.2, W, H), (0, 0, 0.2, H), (W - 0.2, 0, W, H)]
@@ -60,8 +60,8 @@ def test_rectangle_formation_passes_box(profile, with_box, raycast):
             cmds.append((out.v, out.w))
             modes.append(out.mode)
         for i in range(4):
-            poses[i] = unicycle_step(poses[i], *cmds[i], 0.1)
-        vl = unicycle_step(vl, *tw, 0.1)
+            poses[i] = integrate_unicycle(poses[i], cmds[i], 0.1)
+        vl = integrate_unicycle(vl, tw, 0.1)
         err_hist.append(np.linalg.norm(poses[:, :2] - slot_targets(vl, off), axis=1))
         d = np.linalg.norm(poses[:, None, :2] - poses[None, :, :2], axis=-1)
         min_inter = min(min_inter, d[np.triu_indices(4, 1)].min())

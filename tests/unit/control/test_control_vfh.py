@@ -8,7 +8,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dfcoa_net.config import ControllerConfig, RobotConfig, VfhConfig
-from dfcoa_net.control.law import unicycle_step
 from dfcoa_net.control.neighbours import scan_to_map
 from dfcoa_net.control.vfh import (
     SafetyFilter,
@@ -22,6 +21,7 @@ from dfcoa_net.control.vfh import (
     swept_mask,
 )
 from dfcoa_net.state import wrap_angle
+from dfcoa_net.world.kinematics import integrate_unicycle
 
 ROBOT = RobotConfig()
 CTL = ControllerConfig()
@@ -171,7 +171,7 @@ def test_wall_dead_ahead_never_driven_into(profile, raycast):
                                        ROBOT.body_radius_m)
             if ahead < f.cfg.stop_distance_m:
                 assert out.v <= 0.0
-        pose = unicycle_step(pose, out.v, out.w, 0.1)
+        pose = integrate_unicycle(pose, (out.v, out.w), 0.1)
         assert 3.0 - pose[0] > ROBOT.body_radius_m, "touched the wall"
         assert gap_before > 0
     assert modes & {"avoid", "safe_stop"}
@@ -278,7 +278,7 @@ def test_closed_loop_around_box(profile, y0, raycast):
         w_cmd = float(np.clip(1.5 * wrap_angle(bearing - pose[2]), -1.5, 1.5))
         out = f.step(pose, pts, EMPTY, EMPTY, 0.5, w_cmd, target)
         modes.append(out.mode)
-        pose = unicycle_step(pose, out.v, out.w, 0.1)
+        pose = integrate_unicycle(pose, (out.v, out.w), 0.1)
         min_gap = min(min_gap, _box_distance(pose, box) - ROBOT.body_radius_m)
         if np.hypot(*(pose[:2] - target)) < 0.3:
             reached = True

@@ -11,7 +11,12 @@ import math
 import numpy as np
 import pytest
 
-from dfcoa_net.localization import odometry_deltas, odometry_noise_std, sample_odometry_motion
+from dfcoa_net.localization import (
+    apply_odometry_increment,
+    odometry_deltas,
+    odometry_noise_std,
+    sample_odometry_motion,
+)
 
 ALPHAS = (0.25, 0.25, 0.2, 0.2)  # paper Algorithm 3 MotionModel.Noise
 
@@ -33,6 +38,28 @@ def test_backwards_motion_is_not_a_half_turn_of_noise():
     fwd = odometry_noise_std(*odometry_deltas(np.zeros(3), np.array([0.5, 0.0, 0.0])), ALPHAS)
     back = odometry_noise_std(*odometry_deltas(np.zeros(3), np.array([-0.5, 0.0, 0.0])), ALPHAS)
     assert back == pytest.approx(fwd)
+
+
+def test_odometry_increment_is_composed_in_the_robot_frame():
+    odom_prev, odom = np.array([5.0, 5.0, math.pi / 2]), np.array([5.0, 6.0, math.pi / 2 + 0.2])
+    # one metre forward and a 0.2 rad left turn, replayed from a pose facing -x
+    out = apply_odometry_increment(np.array([1.0, 2.0, math.pi]), odom_prev, odom)
+    assert out.shape == (3,)
+    np.testing.assert_allclose(out, [0.0, 2.0, -math.pi + 0.2], atol=1e-12)
+    # from the odometry pose itself it reproduces the odometry
+    np.testing.assert_allclose(apply_odometry_increment(odom_prev, odom_prev, odom), odom,
+                               atol=1e-12)
+    # no increment, no motion; the heading is wrapped
+    np.testing.assert_allclose(apply_odometry_increment([0.5, -1.0, 3 * math.pi], odom, odom),
+                               [0.5, -1.0, math.pi], atol=1e-12)
+
+
+def test_odometry_increments_chain():
+    rng = np.random.default_rng(1)
+    pose, a, b, c = (np.array([*rng.uniform(-3, 3, 2), rng.uniform(-math.pi, math.pi)])
+                     for _ in range(4))
+    step = apply_odometry_increment(apply_odometry_increment(pose, a, b), b, c)
+    np.testing.assert_allclose(step, apply_odometry_increment(pose, a, c), atol=1e-12)
 
 
 def test_noise_free_motion_is_applied_in_each_particle_frame():

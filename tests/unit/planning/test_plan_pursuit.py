@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from dfcoa_net.planning import PurePursuit, wrap_angle
+from dfcoa_net.planning import PurePursuit
+from dfcoa_net.state import wrap_angle, wrap_angle_scalar
 
 DT_S = 0.05
 
@@ -95,7 +96,9 @@ def test_rejects_bad_arguments():
         PurePursuit([[0, 0], [1, 0]], 0.0, 0.3, 1.0)
 
 
-def test_wrap_angle():
-    assert wrap_angle(math.pi) == pytest.approx(math.pi)
-    assert wrap_angle(-math.pi) == pytest.approx(math.pi)
-    assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+def test_wrap_angle_scalar():
+    assert wrap_angle_scalar(math.pi) == pytest.approx(math.pi)
+    assert wrap_angle_scalar(-math.pi) == pytest.approx(math.pi)
+    assert wrap_angle_scalar(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+    for a in np.linspace(-20.0, 20.0, 401):
+        assert wrap_angle_scalar(float(a)) == pytest.approx(wrap_angle(float(a)), abs=1e-12)

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from dfcoa_net.config import RobotConfig
 from dfcoa_net.state import wrap_angle
 from dfcoa_net.world.kinematics import (
+    arc_poses,
     drive,
     integrate_unicycle,
     saturate_wheels,
@@ -54,6 +55,26 @@ def test_quarter_circle() -> None:
     # v = 1, omega = 1 for pi/2 seconds from the origin heading +x: ends at (1, 1) heading +y.
     out = integrate_unicycle(np.zeros((1, 3)), np.array([[1.0, 1.0]]), np.pi / 2)
     assert np.allclose(out[0], [1.0, 1.0, np.pi / 2])
+
+
+def test_single_pose_shapes() -> None:
+    pose, tw = np.array([0.5, -1.0, 2.9]), np.array([0.7, 1.3])
+    one = integrate_unicycle(pose, tw, 0.4)
+    assert one.shape == (3,)
+    assert np.array_equal(one, integrate_unicycle(pose[None, :], tw[None, :], 0.4)[0])
+
+
+@settings(max_examples=50, deadline=None)
+@given(v=st.floats(-2, 2), w=st.floats(-3, 3), th=st.floats(-np.pi, np.pi))
+def test_arc_poses_match_integrate_unicycle(v: float, w: float, th: float) -> None:
+    pose, tw = np.array([0.5, -1.0, th]), np.array([v, w])
+    taus = np.linspace(0.0, 2.0, 9)
+    arc = arc_poses(pose, tw, taus)
+    assert arc.shape == (9, 3)
+    ref = np.array([integrate_unicycle(pose[None, :], tw[None, :], t)[0] for t in taus])
+    assert np.allclose(arc[:, :2], ref[:, :2], atol=1e-12)
+    assert np.allclose(wrap_angle(arc[:, 2] - ref[:, 2]), 0.0, atol=1e-12)
+    assert np.allclose(arc[0], [0.5, -1.0, wrap_angle(th)])
 
 
 @settings(max_examples=50, deadline=None)
