@@ -29,7 +29,7 @@ from dfcoa_net.control.vfh import SafetyFilter
 from dfcoa_net.localization import Mcl
 from dfcoa_net.localization.motion import apply_odometry_increment
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.state import AgentStatus, Command, SensorFrame, VLState, wrap_angle
+from dfcoa_net.state import AgentStatus, Command, SensorFrame, VLState
 
 MODES = ("formation", "avoid", "safe_stop", "no_leader", "lost")
 
@@ -127,29 +127,6 @@ def _reframe(points: np.ndarray, old_pose: np.ndarray, new_pose: np.ndarray) -> 
 def _predict(est: np.ndarray, odom_prev: np.ndarray | None, odom: np.ndarray) -> np.ndarray:
     """The last estimate moved by the odometry increment since (the first tick: unchanged)."""
     return est if odom_prev is None else apply_odometry_increment(est, odom_prev, odom)
-
-
-def _reframe(points: np.ndarray, old_pose: np.ndarray, new_pose: np.ndarray) -> np.ndarray:
-    """Map-frame points seen from ``old_pose``, re-expressed as seen from ``new_pose``."""
-    if len(points) == 0 or np.array_equal(old_pose, new_pose):
-        return points
-    d = new_pose[2] - old_pose[2]
-    c, s = math.cos(d), math.sin(d)
-    rel = points - old_pose[:2]
-    return np.column_stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]]
-                           ) + new_pose[:2]
-
-
-def _predict(est: np.ndarray, odom_prev: np.ndarray | None, odom: np.ndarray) -> np.ndarray:
-    """The last estimate moved by the odometry increment since (composed in the robot frame)."""
-    if odom_prev is None:
-        return est
-    c, s = np.cos(odom_prev[2]), np.sin(odom_prev[2])
-    dx, dy = odom[0] - odom_prev[0], odom[1] - odom_prev[1]
-    lx, ly = c * dx + s * dy, -s * dx + c * dy
-    ce, se = np.cos(est[2]), np.sin(est[2])
-    return np.array([est[0] + ce * lx - se * ly, est[1] + se * lx + ce * ly,
-                     wrap_angle(est[2] + odom[2] - odom_prev[2])])
 
 
 def _toward_zero(x: float, step: float) -> float:

@@ -27,12 +27,21 @@ def _plt():
     return plt
 
 
-def plot_trajectories(rec: Recording, grid: OccupancyGrid, path: Path) -> None:
+def _map_axes(grid: OccupancyGrid, width_in: float):
+    """A figure with the occupancy grid drawn in map coordinates."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 7 * grid.height_m / max(grid.width_m, 1e-9)))
+    fig, ax = plt.subplots(figsize=(width_in, width_in * grid.height_m / max(grid.width_m, 1e-9)))
     ox, oy = grid.origin_xy
     ax.imshow(grid.blocked, origin="lower", cmap="Greys", alpha=0.8,
               extent=(ox, ox + grid.width_m, oy, oy + grid.height_m))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal")
+    return plt, fig, ax
+
+
+def plot_trajectories(rec: Recording, grid: OccupancyGrid, path: Path) -> None:
+    plt, fig, ax = _map_axes(grid, 7)
     wp = rec.plan_waypoints
     ax.plot(wp[:, 0], wp[:, 1], "--", color="tab:gray", lw=1.2, label="VL plan (improved A*)")
     ax.plot(rec.vl_pose[:, 0], rec.vl_pose[:, 1], color="k", lw=1.5, label="VL")
@@ -43,9 +52,6 @@ def plot_trajectories(rec: Recording, grid: OccupancyGrid, path: Path) -> None:
     ax.plot(*rec.goal, "r*", ms=12, label="goal")
     for tick, i, _kind in rec.collisions:
         ax.plot(*rec.poses[tick, i, :2], "rx", ms=8)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_aspect("equal")
     ax.legend(loc="best", fontsize=7)
     ax.set_title(f"{rec.scenario_name}: {rec.n_agents} UGVs")
     fig.tight_layout()
@@ -56,18 +62,11 @@ def plot_trajectories(rec: Recording, grid: OccupancyGrid, path: Path) -> None:
 def plot_scenario(grid: OccupancyGrid, waypoints: np.ndarray, start, goal, title: str,
                   path: Path) -> None:
     """The map with the leader's planned path (the README's scenario figures)."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 6 * grid.height_m / max(grid.width_m, 1e-9)))
-    ox, oy = grid.origin_xy
-    ax.imshow(grid.blocked, origin="lower", cmap="Greys", alpha=0.8,
-              extent=(ox, ox + grid.width_m, oy, oy + grid.height_m))
+    plt, fig, ax = _map_axes(grid, 6)
     ax.plot(waypoints[:, 0], waypoints[:, 1], "-", color="tab:red", lw=1.5,
             label="VL plan (improved A*)")
     ax.plot(*start, "go", ms=8, label="start")
     ax.plot(*goal, "r*", ms=12, label="goal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_aspect("equal")
     ax.legend(loc="best", fontsize=7)
     ax.set_title(title)
     fig.tight_layout()
