@@ -103,7 +103,7 @@ def validate(
         from dfcoa_net.run.plots import plot_scenario
 
         plot_scenario(grid, plan.waypoints, scenario.start, scenario.goal,
-                      f"{scenario.name}: {scenario.description}"[:70], draw)
+                      f"{scenario.name}: VL plan {plan.length_m:.1f} m", draw)
 
 
 @app.command()

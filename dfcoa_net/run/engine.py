@@ -120,11 +120,15 @@ def run_simulation(
     n_agents: int | None = None,
     seed: int | None = None,
     progress: Callable[[float, float], None] | None = None,
+    fleet: Fleet | None = None,
 ) -> Recording:
-    """Run the scenario to its end (goal + settle_s, or duration_s) and return the recording."""
+    """Run the scenario to its end (goal + settle_s, or duration_s) and return the recording.
+
+    ``fleet`` lets a caller build (and so validate) the fleet before it creates any files.
+    """
     n = n_agents or scenario.formation.n_agents
     seed = scenario.seed if seed is None else seed
-    fleet = build_fleet(scenario, grid, n, seed)
+    fleet = fleet or build_fleet(scenario, grid, n, seed)
     rec = Recording.empty(scenario, n, seed, fleet.offsets, fleet.plan, run_mode="simulate")
     settle_ticks = int(round(scenario.settle_s / scenario.dt_s))
     goal_tick: int | None = None

@@ -63,10 +63,12 @@ def simulate_to_dir(scenario: Scenario, grid: OccupancyGrid, run_dir: Path,
                     seed: int | None = None, plots: bool = True, console=None) -> dict:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from dfcoa_net.run.engine import run_simulation
+    from dfcoa_net.run.engine import build_fleet, run_simulation
 
     if seed is not None:
         scenario = scenario.with_overrides(seed=seed)
+    # plan and place the fleet first: a bad start or goal fails before any file is written
+    fleet = build_fleet(scenario, grid, scenario.formation.n_agents, scenario.seed)
     run_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(run_dir / "scenario.toml", scenario_toml(scenario))
     t0 = time.perf_counter()
@@ -74,9 +76,10 @@ def simulate_to_dir(scenario: Scenario, grid: OccupancyGrid, run_dir: Path,
                   TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"), TimeElapsedColumn(),
                   console=console, transient=False) as bar:
         task = bar.add_task(scenario.name, total=scenario.duration_s)
-        rec = run_simulation(scenario, grid,
+        rec = run_simulation(scenario, grid, fleet=fleet,
                              progress=lambda t, total: bar.update(task, completed=t))
-        bar.update(task, completed=scenario.duration_s)
+        end_s = rec.ticks * scenario.dt_s  # goal + settle_s, or the duration cap
+        bar.update(task, total=end_s, completed=end_s)
     wall_s = time.perf_counter() - t0
     if rec.ticks == 0:
         raise KeyboardInterrupt  # stopped before the first tick: nothing to report

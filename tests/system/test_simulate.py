@@ -95,6 +95,7 @@ def test_start_inside_an_obstacle_is_a_clear_error(tmp_path):
     res = _cli("simulate", "scenario2", "--agents", "16", "--shape", "column", "--out",
                str(tmp_path / "run"), cwd=tmp_path)
     assert res.returncode == 2 and "would start inside an obstacle" in res.stderr
+    assert not (tmp_path / "run").exists()  # nothing written for a run that cannot start
 
 
 REQUIRED = {  # the bars for 4 UGVs on both paper scenarios
