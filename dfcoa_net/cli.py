@@ -181,6 +181,9 @@ def plan(
         help="X,Y: metres for scenarios/ROS maps, cells (col,row) for .map.")],
     goal: Annotated[str, typer.Option(help="X,Y like --start.")],
     method: Annotated[str, typer.Option(help="classic or improved.")] = "improved",
+    inflation: Annotated[float | None, typer.Option(
+        min=0, help="Obstacle inflation in metres (default: the scenario's leader setting; "
+        "0 for ROS maps).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """Plan one path with classic or improved A* and print its statistics."""
@@ -189,7 +192,7 @@ def plan(
     if method not in ("classic", "improved"):
         raise _fail(f"--method: expected classic or improved, got {method!r}")
     try:
-        result = plan_command(map_, _xy(start, "start"), _xy(goal, "goal"), method)
+        result = plan_command(map_, _xy(start, "start"), _xy(goal, "goal"), method, inflation)
     except (ConfigError, MapError, ValueError) as exc:
         raise _fail(str(exc)) from exc
     if as_json:

@@ -53,11 +53,10 @@ class VirtualLeader:
     def __init__(self, scenario: Scenario, plan: WorldPlan, pose: np.ndarray | None = None):
         lc = scenario.leader
         self._dt_s = scenario.dt_s
-        self._goal = np.asarray(scenario.goal, dtype=float)
         self._goal_radius_m = lc.goal_radius_m
         self.plan = plan
         self._pursuit = PurePursuit(plan.waypoints, lc.lookahead_m, lc.desired_speed_mps,
-                                    lc.max_angular_speed_radps)
+                                    lc.max_angular_speed_radps, goal_radius_m=lc.goal_radius_m)
         if pose is None:
             start = np.asarray(plan.waypoints[0], dtype=float)
             pose = np.array([start[0], start[1], initial_heading(scenario, plan.waypoints)])
@@ -65,7 +64,8 @@ class VirtualLeader:
         self.goal_reached = False
 
     def step(self, tick: int) -> VLState:
-        if not self.goal_reached and np.hypot(*(self.pose[:2] - self._goal)) <= self._goal_radius_m:
+        # the plan's last waypoint is the goal itself (plan_world ends exactly on it)
+        if not self.goal_reached and self._pursuit.reached(self.pose, self._goal_radius_m):
             self.goal_reached = True
         if self.goal_reached:
             v, w = 0.0, 0.0

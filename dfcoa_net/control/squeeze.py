@@ -36,6 +36,7 @@ def squeeze_slot(
     c, s = np.cos(th)[:, None], np.sin(th)[:, None]  # (T, 1)
     tx = px[:, None] + c * sx - s * sy[None, :]
     ty = py[:, None] + s * sx + c * sy[None, :]
+    # distance_m runs centre to blocked-cell centre: half a cell less reaches the cell's edge
     clearance = grid.distance_at(np.stack([tx, ty], axis=-1)) - 0.5 * grid.resolution_m
     ok = np.all(clearance >= body_radius_m + cfg.squeeze_margin_m, axis=0)  # (K,)
     # no factor makes room (an obstacle sits in the middle of the formation's way): squeezing

@@ -15,7 +15,8 @@ from dfcoa_net.planning import plan, plan_world
 
 
 def plan_command(map_arg: str, start: tuple[float, float], goal: tuple[float, float],
-                 method: str) -> dict:
+                 method: str, inflation_m: float | None = None) -> dict:
+    """``inflation_m``: for ROS maps (default 0, the raw map); scenarios use their leader's."""
     p = Path(map_arg)
     if p.suffix == ".map":
         blocked = load_movingai_blocked(p)
@@ -28,12 +29,14 @@ def plan_command(map_arg: str, start: tuple[float, float], goal: tuple[float, fl
                 "path": [list(map(int, c)) for c in res.path]}
     if p.suffix in (".yaml", ".yml"):
         grid = load_ros_map(p)
-        cfg, inflation_m, res_m = PlannerConfig(method=method), 0.2, None
+        cfg, res_m = PlannerConfig(method=method), None
+        inflation_m = inflation_m or 0.0
     else:
         sc, base = load_scenario(resolve_scenario(map_arg))
         grid = grid_from_config(sc.map, base)
         cfg = sc.leader.planner.model_copy(update={"method": method})
-        inflation_m, res_m = sc.leader.plan_inflation_m, sc.leader.plan_resolution_m
+        res_m = sc.leader.plan_resolution_m
+        inflation_m = sc.leader.plan_inflation_m if inflation_m is None else inflation_m
     wp = plan_world(grid, start, goal, cfg, inflation_m, res_m)
     st = wp.stats
     return {"map": map_arg, "frame": "metres (map frame)", "method": method,
