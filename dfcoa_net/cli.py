@@ -204,6 +204,153 @@ def plan(
         console.print(f"path: {len(result['path'])} waypoints", highlight=False)
 
 
+class Mode(StrEnum):
+    lockstep = "lockstep"
+    realtime = "realtime"
+
+
+ConnectOpt = Annotated[list[str], typer.Option(help="This host's router endpoint, e.g. "
+                                               "tcp/127.0.0.1:7447 (repeatable).")]
+FleetOpt = Annotated[str, typer.Option(help="Fleet name: several runs can share routers.")]
+ScenarioOpt = Annotated[str, typer.Option(help="Bundled scenario name or TOML file.")]
+AgentsOpt = Annotated[int | None, typer.Option(min=1, max=256, help="Number of UGVs.")]
+ModeOpt = Annotated[Mode, typer.Option(help="lockstep (deterministic) or realtime.")]
+
+
+def _role_setup(scenario: str, agents: int | None, connect: list[str], fleet: str,
+                seed: int | None = None):
+    from dfcoa_net.config import NetworkConfig
+
+    overrides: dict = {}
+    if agents is not None:
+        overrides["formation.n_agents"] = agents
+    if seed is not None:
+        overrides["seed"] = seed
+    sc, grid = _load(scenario, overrides)
+    try:
+        net = NetworkConfig(connect=connect, fleet=fleet)
+    except ValidationError as exc:
+        raise _fail(format_validation_error("command line", exc)) from exc
+    return sc, grid, net
+
+
+@app.command()
+def world(connect: ConnectOpt, scenario: ScenarioOpt = "scenario1", agents: AgentsOpt = None,
+          fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep,
+          speed: Annotated[float, typer.Option(min=0.01, help="Realtime speed-up.")] = 1.0,
+          seed: Annotated[int | None, typer.Option(min=0)] = None) -> None:
+    """The world server: clock, kinematics, collisions, LiDAR and odometry of every UGV."""
+    from dfcoa_net.world.process import run_world
+
+    sc, grid, net = _role_setup(scenario, agents, connect, fleet, seed)
+    raise typer.Exit(run_world(sc, grid, sc.formation.n_agents, net,
+                               lockstep=mode == Mode.lockstep, speed=speed))
+
+
+@app.command()
+def leader(connect: ConnectOpt, scenario: ScenarioOpt = "scenario1", agents: AgentsOpt = None,
+           fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep,
+           seed: Annotated[int | None, typer.Option(min=0)] = None) -> None:
+    """The virtual leader: plans with improved A*, follows with pure pursuit, broadcasts VL."""
+    from dfcoa_net.run.leader_proc import run_leader
+
+    sc, grid, net = _role_setup(scenario, agents, connect, fleet, seed)
+    raise typer.Exit(run_leader(sc, grid, sc.formation.n_agents, net,
+                                lockstep=mode == Mode.lockstep))
+
+
+@app.command()
+def agent(connect: ConnectOpt,
+          id: Annotated[int, typer.Option("--id", min=1, help="This UGV's id (1-based).")],
+          scenario: ScenarioOpt = "scenario1", agents: AgentsOpt = None,
+          fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep,
+          seed: Annotated[int | None, typer.Option(min=0)] = None) -> None:
+    """One UGV: its own MCL, neighbour detection, formation law and VFH* safety layer."""
+    from dfcoa_net.agents.process import run_agent
+
+    sc, grid, net = _role_setup(scenario, agents, connect, fleet, seed)
+    if id > sc.formation.n_agents:
+        raise _fail(f"--id {id}: the fleet has {sc.formation.n_agents} agents")
+    raise typer.Exit(run_agent(id, sc, grid, sc.formation.n_agents, net,
+                               lockstep=mode == Mode.lockstep))
+
+
+@app.command()
+def record(connect: ConnectOpt,
+           out: Annotated[Path, typer.Option(help="Run directory to write.")],
+           scenario: ScenarioOpt = "scenario1", agents: AgentsOpt = None,
+           fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep,
+           seed: Annotated[int | None, typer.Option(min=0)] = None,
+           plots: Annotated[bool, typer.Option(help="Write plots/*.png.")] = True) -> None:
+    """The recorder: keeps what the fleet publishes and writes the run directory at the end."""
+    from dfcoa_net.run.recorder import run_recorder
+
+    sc, grid, net = _role_setup(scenario, agents, connect, fleet, seed)
+    raise typer.Exit(run_recorder(sc, grid, sc.formation.n_agents, net, out,
+                                  run_mode=mode.value, plots=plots))
+
+
+@app.command()
+def up(
+    agents: AgentsOpt = None,
+    scenario: ScenarioOpt = "scenario1",
+    mode: ModeOpt = Mode.lockstep,
+    speed: Annotated[float, typer.Option(min=0.01, help="Realtime speed-up.")] = 1.0,
+    seed: Annotated[int | None, typer.Option(min=0, help="Seed (default: the file's).")] = None,
+    out: Annotated[Path | None,
+                   typer.Option(help="Run directory (default runs/<utc>-<scenario>).")] = None,
+    fleet: FleetOpt = "default",
+) -> None:
+    """Start router, world, recorder, leader and N agents as separate OS processes, run the
+    mission, stop them all cleanly and print the Table 5 report."""
+    from dfcoa_net.leader import PlanningError
+    from dfcoa_net.run.engine import StartPoseError, fleet_setup
+    from dfcoa_net.run.report import console_table
+    from dfcoa_net.run.rundir import default_run_dir, scenario_toml, write_atomic
+    from dfcoa_net.run.supervisor import run_up
+
+    overrides: dict = {}
+    if agents is not None:
+        overrides["formation.n_agents"] = agents
+    if seed is not None:
+        overrides["seed"] = seed
+    sc, grid = _load(scenario, overrides)
+    try:
+        fleet_setup(sc, grid, sc.formation.n_agents, sc.seed)  # refuse a bad start now
+    except (StartPoseError, PlanningError) as exc:
+        raise _fail(str(exc)) from exc
+    run_dir = out or default_run_dir(sc.name)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    scen_file = run_dir / "scenario.toml"
+    write_atomic(scen_file, scenario_toml(sc))
+    rc, procs = run_up(scen_file, sc.formation.n_agents, run_dir, mode == Mode.lockstep, speed,
+                       fleet, echo=lambda m: console.print(m, highlight=False, markup=False))
+    metrics_file = run_dir / "metrics.json"
+    if metrics_file.exists():
+        console.print(console_table(json.loads(metrics_file.read_text())))
+    console.print(f"run directory: {run_dir}", highlight=False)
+    raise typer.Exit(rc)
+
+
+@app.command()
+def router(
+    listen: Annotated[list[str], typer.Option(help="Endpoint to listen on, e.g. "
+                                              "tcp/127.0.0.1:7447 (repeatable).")],
+    connect: Annotated[list[str] | None, typer.Option(
+        help="Another host's router to link to (repeatable).")] = None,
+    lease_s: Annotated[float, typer.Option(min=0.2, help="Zenoh lease in seconds.")] = 1.0,
+) -> None:
+    """Run this host's Zenoh router (router mode of the Python library) until Ctrl-C."""
+    from dfcoa_net.config import NetworkConfig
+    from dfcoa_net.net.router import run_router
+
+    try:
+        net = NetworkConfig(listen=listen, connect=connect or [], lease_s=lease_s)
+        raise typer.Exit(run_router(net))
+    except (ValidationError, ValueError) as exc:
+        raise _fail(str(exc)) from exc
+
+
 @bench_app.command("plan")
 def bench_plan(
     rows: Annotated[int, typer.Option(min=1, help="Rows per MovingAI .scen file.")] = 50,

@@ -306,6 +306,20 @@ class MetricsConfig(Strict):
     risk_sensing_range_m: PosFloat = 3.5
 
 
+# --------------------------------------------------------------------------- network
+class NetworkConfig(Strict):
+    """Zenoh settings of one process (DESIGN.md sections 1-3): client of its host's router,
+    multicast scouting off, explicit endpoints, a short lease so a dead or frozen process is
+    noticed within about two leases."""
+
+    fleet: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")] = "default"
+    connect: list[str] = []  # endpoints, e.g. "tcp/127.0.0.1:7447"
+    listen: list[str] = []  # router only
+    lease_s: Annotated[float, Field(ge=0.2, le=60)] = 1.0
+    keep_alive: Annotated[int, Field(ge=1, le=16)] = 4  # keep-alives per lease
+    close_timeout_s: PosFloat = 5.0  # zenoh can hang at close: never wait longer
+
+
 # --------------------------------------------------------------------------- scenario
 class Scenario(Strict):
     """One experiment: map, start and goal, fleet, every algorithm's parameters, time, seed,

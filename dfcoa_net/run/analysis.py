@@ -29,11 +29,12 @@ def collisions_per_tick(rec: Recording) -> np.ndarray:
 
 def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
                 window: tuple[float, float] | None = None,
-                series: dict | None = None) -> tuple[dict, dict]:
+                series: dict | None = None, invalid_messages: int = 0) -> tuple[dict, dict]:
     run = run_arrays(rec)
     series = series if series is not None else metric_series(run, scenario.metrics, grid)
     m = compute_metrics(run, scenario.metrics, grid, window=window, series=series,
                         collisions=collisions_per_tick(rec), goal_xy=tuple(scenario.goal),
+                        invalid_messages=invalid_messages,
                         goal_radius_m=scenario.leader.goal_radius_m, scenario=rec.scenario_name,
                         seed=rec.seed, mode=rec.run_mode)
     live = rec.alive[-1] & np.isfinite(rec.poses[-1, :, 0])

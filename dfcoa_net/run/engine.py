@@ -56,23 +56,53 @@ class Fleet:
     agents: list[AgentCore]
 
 
-def build_fleet(scenario: Scenario, grid: OccupancyGrid, n_agents: int, seed: int) -> Fleet:
+@dataclass(frozen=True)
+class Setup:
+    """What every process derives identically from the scenario: plan, slots, start poses."""
+
+    scenario: Scenario
+    grid: OccupancyGrid
+    plan: WorldPlan
+    offsets: np.ndarray
+    poses0: np.ndarray
+    seed: int
+
+
+def fleet_setup(scenario: Scenario, grid: OccupancyGrid, n_agents: int, seed: int) -> Setup:
+    """Plan the VL's path and place the N agents on their slots; refuse impossible starts."""
     plan = make_plan(scenario, grid)
-    leader = VirtualLeader(scenario, plan)
     offsets = slot_offsets(scenario.formation, n_agents)
-    poses0 = initial_poses(leader.pose, offsets)
-    world = WorldSim(grid, scenario.robot, scenario.lidar, scenario.odometry,
-                     list(scenario.disturbances), poses0, scenario.dt_s, world_rng(seed))
-    inside = np.flatnonzero(world.map_clearance_m(poses0[:, :2]) < scenario.robot.body_radius_m)
+    poses0 = initial_poses(VirtualLeader(scenario, plan).pose, offsets)
+    probe = WorldSim(grid, scenario.robot, scenario.lidar, scenario.odometry, [], poses0,
+                     scenario.dt_s, world_rng(seed))  # the world's own exact contact test
+    clearance = probe.map_clearance_m(poses0[:, :2])
+    inside = np.flatnonzero(clearance < scenario.robot.body_radius_m)
     if len(inside):
         where = ", ".join(f"agent {i + 1} at ({poses0[i, 0]:.2f}, {poses0[i, 1]:.2f})"
                           for i in inside)
         raise StartPoseError(f"{scenario.name}: {where} would start inside an obstacle or "
                              f"outside the map; choose another formation shape, spacing or start")
+    return Setup(scenario, grid, plan, offsets, poses0, seed)
+
+
+def make_world(setup: Setup) -> WorldSim:
+    sc = setup.scenario
+    return WorldSim(setup.grid, sc.robot, sc.lidar, sc.odometry, list(sc.disturbances),
+                    setup.poses0, sc.dt_s, world_rng(setup.seed))
+
+
+def make_agent(setup: Setup, agent_id: int, likelihood_field=None) -> AgentCore:
+    i = agent_id - 1
+    return AgentCore(agent_id, setup.scenario, setup.grid, setup.offsets[i], setup.poses0[i],
+                     agent_rng(setup.seed, agent_id), likelihood_field=likelihood_field)
+
+
+def build_fleet(scenario: Scenario, grid: OccupancyGrid, n_agents: int, seed: int) -> Fleet:
+    setup = fleet_setup(scenario, grid, n_agents, seed)
     field = LikelihoodField(grid, scenario.mcl)
-    agents = [AgentCore(i + 1, scenario, grid, offsets[i], poses0[i], agent_rng(seed, i + 1),
-                        likelihood_field=field) for i in range(n_agents)]
-    return Fleet(scenario, grid, plan, offsets, world, leader, agents)
+    agents = [make_agent(setup, i + 1, field) for i in range(n_agents)]
+    return Fleet(scenario, grid, setup.plan, setup.offsets, make_world(setup),
+                 VirtualLeader(scenario, setup.plan), agents)
 
 
 @dataclass

@@ -47,9 +47,9 @@ def scenario_toml(scenario: Scenario) -> str:
 
 
 def write_outputs(rec: Recording, grid: OccupancyGrid, scenario: Scenario, run_dir: Path,
-                  plots: bool = True) -> dict:
+                  plots: bool = True, invalid_messages: int = 0) -> dict:
     """metrics.json, report.md and plots/ from a recording; returns the metrics."""
-    metrics, series = run_metrics(rec, grid, scenario)
+    metrics, series = run_metrics(rec, grid, scenario, invalid_messages=invalid_messages)
     write_atomic(run_dir / "metrics.json", json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     write_atomic(run_dir / "report.md", render_markdown(metrics))
     if plots:

@@ -1,0 +1,115 @@
+"""``dfcoa-net agent --id N``: one UGV as its own OS process (DESIGN.md sections 1-3, 6).
+
+A thin shell: it declares exactly two subscriptions, the VL state and its own sensors
+(the decentralisation invariant), decodes them strictly (bad messages are dropped and counted),
+calls ``AgentCore.step`` once per sensor frame and publishes the command and its status.
+
+Lockstep: a sensor frame of tick k is answered once VL(k) is held (the two come from different
+processes and may arrive in either order). Realtime: the newest VL state is used.
+"""
+
+from __future__ import annotations
+
+import queue
+import signal
+import threading
+
+from dfcoa_net.config import NetworkConfig, Scenario
+from dfcoa_net.localization import LikelihoodField
+from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.net import keys, messages
+from dfcoa_net.net.session import FleetSession
+from dfcoa_net.run.engine import fleet_setup, make_agent
+
+
+class Pairing:
+    """Pairs sensor frames with the VL state of the same tick (lockstep) or the newest one."""
+
+    def __init__(self, lockstep: bool, keep_ticks: int = 64):
+        self.lockstep = lockstep
+        self._vl: dict[int, object] = {}
+        self._newest = None
+        self._pending = None
+        self._keep = keep_ticks
+
+    def add_vl(self, vl) -> list:
+        self._vl[vl.tick] = vl
+        if self._newest is None or vl.tick > self._newest.tick:
+            self._newest = vl
+        for t in [t for t in self._vl if t < vl.tick - self._keep]:
+            del self._vl[t]
+        return self._ready()
+
+    def add_sensors(self, frame) -> list:
+        # a newer frame replaces an unanswered older one: answering stale ticks helps no one
+        if self._pending is None or frame.tick > self._pending.tick:
+            self._pending = frame
+        return self._ready()
+
+    def _ready(self) -> list:
+        f = self._pending
+        if f is None:
+            return []
+        vl = self._vl.get(f.tick) if self.lockstep else self._newest
+        if vl is None and self.lockstep:
+            return []
+        self._pending = None
+        return [(f, vl)]
+
+
+def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: int,
+              net: NetworkConfig, lockstep: bool = True) -> int:
+    setup = fleet_setup(scenario, grid, n_agents, scenario.seed)
+    core = make_agent(setup, agent_id, LikelihoodField(grid, scenario.mcl))
+    limits = messages.Limits(max_agents=n_agents, max_beams=scenario.lidar.num_beams)
+    drops = messages.DropCounter()
+    work: queue.Queue = queue.Queue()
+    pairing = Pairing(lockstep)
+    lock = threading.Lock()
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+
+    def on_vl(_key: str, payload: bytes) -> None:
+        try:
+            vl = messages.decode_vl_state(payload, limits)
+        except messages.DecodeError as exc:
+            drops.count(exc)
+            return
+        with lock:
+            for item in pairing.add_vl(vl):
+                work.put(item)
+
+    def on_sensors(_key: str, payload: bytes) -> None:
+        try:
+            frame = messages.decode_sensors(payload, limits)
+        except messages.DecodeError as exc:
+            drops.count(exc)
+            return
+        if frame.agent_id != agent_id:
+            drops.count(messages.DecodeError("sensors", "another agent's frame"))
+            return
+        with lock:
+            for item in pairing.add_sensors(frame):
+                work.put(item)
+
+    fs = FleetSession(net)
+    try:
+        cmd_pub = fs.publisher(keys.cmd(fs.fleet, agent_id))
+        status_pub = fs.publisher(keys.status(fs.fleet, agent_id), reliable_block=lockstep)
+        fs.subscribe(keys.vl_state(fs.fleet), on_vl)
+        fs.subscribe(keys.sensors(fs.fleet, agent_id), on_sensors)
+        fs.declare_alive("agent", agent_id)  # after the subscriptions: ready means ready
+        # the decentralisation invariant, stated where a test (and a user) can read it
+        print(f"subscriptions: {' '.join(fs.subscriptions)}", flush=True)
+        while not stop.is_set():
+            try:
+                frame, vl = work.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            cmd, status = core.step(frame, vl)
+            cmd_pub.put(messages.encode_cmd(cmd))
+            status_pub.put(messages.encode_status(status))
+    finally:
+        fs.close()
+    return 0

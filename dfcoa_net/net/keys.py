@@ -1,0 +1,106 @@
+"""Key expressions: the one home of every Zenoh topic name (DESIGN.md section 2).
+
+Everything lives under ``dfcoa/{fleet}/`` so several runs can share routers. No other module
+writes a topic string; they call these functions.
+"""
+
+from __future__ import annotations
+
+import re
+
+ROOT = "dfcoa"
+ROLES = ("router", "world", "leader", "agent", "recorder", "supervisor")
+_FLEET = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+
+
+class KeyExprError(ValueError):
+    """A fleet name or id that cannot be part of a key expression."""
+
+
+def check_fleet(fleet: str) -> str:
+    """Fleet names are plain words: no '/', '*', '$' or spaces can sneak into a key."""
+    if not _FLEET.match(fleet):
+        raise KeyExprError(f"fleet name {fleet!r}: use 1-64 letters, digits, '_' or '-'")
+    return fleet
+
+
+def _base(fleet: str) -> str:
+    return f"{ROOT}/{check_fleet(fleet)}"
+
+
+def _agent(agent_id: int) -> int:
+    if not isinstance(agent_id, int) or isinstance(agent_id, bool) or agent_id < 1:
+        raise KeyExprError(f"agent id {agent_id!r}: must be an integer >= 1")
+    return agent_id
+
+
+def clock(fleet: str) -> str:
+    return f"{_base(fleet)}/world/clock"
+
+
+def truth(fleet: str) -> str:
+    return f"{_base(fleet)}/world/truth"
+
+
+def vl_state(fleet: str) -> str:
+    return f"{_base(fleet)}/vl/state"
+
+
+def vl_plan(fleet: str) -> str:
+    return f"{_base(fleet)}/vl/plan"
+
+
+def sensors(fleet: str, agent_id: int) -> str:
+    return f"{_base(fleet)}/ugv/{_agent(agent_id)}/sensors"
+
+
+def cmd(fleet: str, agent_id: int) -> str:
+    return f"{_base(fleet)}/ugv/{_agent(agent_id)}/cmd"
+
+
+def status(fleet: str, agent_id: int) -> str:
+    return f"{_base(fleet)}/ugv/{_agent(agent_id)}/status"
+
+
+def all_cmds(fleet: str) -> str:
+    """The world's one subscription for every agent's command."""
+    return f"{_base(fleet)}/ugv/*/cmd"
+
+
+def all_status(fleet: str) -> str:
+    return f"{_base(fleet)}/ugv/*/status"
+
+
+def everything(fleet: str) -> str:
+    """The recorder's subscription: every topic of the fleet."""
+    return f"{_base(fleet)}/**"
+
+
+def alive(fleet: str, role: str, ident: str | int = "0") -> str:
+    """Liveliness token of one process, e.g. ``dfcoa/default/alive/agent/3``."""
+    if role not in ROLES:
+        raise KeyExprError(f"role {role!r}: one of {', '.join(ROLES)}")
+    ident = str(ident)
+    if not _FLEET.match(ident):
+        raise KeyExprError(f"process id {ident!r}: use letters, digits, '_' or '-'")
+    return f"{_base(fleet)}/alive/{role}/{ident}"
+
+
+def all_alive(fleet: str) -> str:
+    return f"{_base(fleet)}/alive/**"
+
+
+def parse_agent_id(key: str, fleet: str) -> int | None:
+    """The agent id in ``dfcoa/{fleet}/ugv/{id}/...``, or None when the key is not one."""
+    parts = str(key).split("/")
+    if len(parts) != 5 or parts[0] != ROOT or parts[1] != fleet or parts[2] != "ugv":
+        return None
+    return int(parts[3]) if parts[3].isdigit() and int(parts[3]) >= 1 else None
+
+
+def parse_alive(key: str, fleet: str) -> tuple[str, str] | None:
+    """(role, id) of a liveliness key of this fleet, or None."""
+    parts = str(key).split("/")
+    if len(parts) != 5 or parts[0] != ROOT or parts[1] != fleet or parts[2] != "alive":
+        return None
+    return (parts[3], parts[4]) if parts[3] in ROLES else None

@@ -1,0 +1,123 @@
+"""``dfcoa-net record``: collects what the fleet publishes and writes the run directory.
+
+It subscribes to every topic of the fleet, decodes strictly (bad messages are dropped and
+counted), and keeps per tick the world's truth, VL(k), each agent's command and status. When
+the world's liveliness token goes away (the mission ended) or on SIGINT/SIGTERM, it assembles
+the same ``Recording`` the in-process engine builds and writes ``arrays.npz``, ``metrics.json``,
+``report.md`` and ``plots/`` (MCAP recording of every topic is the next step of this issue).
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from dfcoa_net.agent import MODES
+from dfcoa_net.config import NetworkConfig, Scenario
+from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.net import keys, messages
+from dfcoa_net.net.session import FleetSession
+from dfcoa_net.run.engine import fleet_setup
+from dfcoa_net.run.recording import Recording
+from dfcoa_net.run.rundir import write_outputs
+
+
+class Collector:
+    """Per-tick store of decoded messages; ``recording()`` assembles the complete ticks."""
+
+    def __init__(self, n_agents: int):
+        self.n = n_agents
+        self.lock = threading.Lock()
+        self.truth: dict[int, object] = {}
+        self.vl: dict[int, object] = {}
+        self.cmds: dict[int, dict[int, object]] = {}
+        self.status: dict[int, dict[int, object]] = {}
+
+    def add(self, kind: str, msg) -> None:
+        with self.lock:
+            if kind == "truth":
+                self.truth[msg.tick] = msg
+            elif kind == "vl_state":
+                self.vl[msg.tick] = msg
+            elif kind == "cmd":
+                self.cmds.setdefault(msg.tick, {})[msg.agent_id] = msg
+            elif kind == "status":
+                self.status.setdefault(msg.tick, {})[msg.agent_id] = msg
+
+    def recording(self, rec: Recording) -> Recording:
+        with self.lock:
+            ticks = sorted(t for t in self.truth if t in self.vl)
+            for k in ticks:
+                tr = self.truth[k]
+                cmds = np.zeros((self.n, 2))
+                for i, c in self.cmds.get(k, {}).items():
+                    cmds[i - 1] = (c.v_mps, c.w_radps)
+                rec.append(k * rec.dt_s, tr.poses, tr.twists, tr.alive, self.vl[k],
+                           self.status.get(k, {}), cmds, tr.collisions)
+        return rec.finish(MODES)
+
+
+def run_recorder(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: NetworkConfig,
+                 run_dir: Path, run_mode: str = "lockstep", plots: bool = True) -> int:
+    setup = fleet_setup(scenario, grid, n_agents, scenario.seed)
+    limits = messages.Limits(max_agents=n_agents, max_beams=scenario.lidar.num_beams)
+    drops = messages.DropCounter()
+    col = Collector(n_agents)
+    stop = threading.Event()
+    world_seen = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    decoders = {"truth": messages.decode_truth, "vl_state": messages.decode_vl_state,
+                "cmd": messages.decode_cmd, "status": messages.decode_status}
+
+    def on_any(key: str, payload: bytes) -> None:
+        kind = _kind_of(key, scenario, fs.fleet)
+        if kind is None:
+            return
+        try:
+            col.add(kind, decoders[kind](payload, limits))
+        except messages.DecodeError as exc:
+            drops.count(exc)
+
+    def on_alive(role: str, _ident: str, up: bool) -> None:
+        if role == "world":
+            if up:
+                world_seen.set()
+            elif world_seen.is_set():
+                stop.set()  # the world finished (or died): the mission is over
+
+    fs = FleetSession(net)
+    try:
+        fs.subscribe(keys.everything(fs.fleet), on_any)
+        fs.watch_alive(on_alive)
+        fs.declare_alive("recorder", "0")
+        while not stop.wait(0.2):
+            pass
+    finally:
+        fs.close()
+    rec = Recording.empty(scenario, n_agents, scenario.seed, setup.offsets, setup.plan,
+                          run_mode=run_mode)
+    rec = col.recording(rec)
+    if rec.ticks == 0:
+        print("error: nothing was recorded", flush=True)
+        return 4
+    run_dir.mkdir(parents=True, exist_ok=True)
+    rec.save(run_dir / "arrays.npz")
+    write_outputs(rec, grid, scenario, run_dir, plots=plots, invalid_messages=drops.total)
+    return 0
+
+
+def _kind_of(key: str, scenario: Scenario, fleet: str) -> str | None:
+    if key == keys.truth(fleet):
+        return "truth"
+    if key == keys.vl_state(fleet):
+        return "vl_state"
+    agent = keys.parse_agent_id(key, fleet)
+    if agent is not None and key == keys.cmd(fleet, agent):
+        return "cmd"
+    if agent is not None and key == keys.status(fleet, agent):
+        return "status"
+    return None

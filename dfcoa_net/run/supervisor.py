@@ -1,0 +1,144 @@
+"""``dfcoa-net up``: start a whole fleet as separate OS processes, watch it, stop it cleanly.
+
+Starts a router (the Python Zenoh library in router mode, on a free loopback port), the
+recorder, the leader, N agents and the world, each as its own process with its log in
+``RUN_DIR/logs/<name>.log``. The world waits for every liveliness token before tick 0 and exits
+when the mission ends; the recorder then writes the run directory. Every other process is
+stopped by its own pid (SIGINT, then SIGKILL after a timeout). A process that dies unexpectedly
+fails the run: its name and the tail of its log are reported.
+"""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class Proc:
+    name: str
+    popen: subprocess.Popen
+    log: Path
+    expected_exit: bool = False  # the world ends by itself; the others are stopped
+
+    def tail(self, lines: int = 15) -> str:
+        try:
+            return "\n".join(self.log.read_text(errors="replace").splitlines()[-lines:])
+        except OSError:
+            return "(no log)"
+
+
+@dataclass
+class Fleet:
+    run_dir: Path
+    procs: list[Proc] = field(default_factory=list)
+
+    def start(self, name: str, args: list[str], expected_exit: bool = False) -> Proc:
+        log = self.run_dir / "logs" / f"{name}.log"
+        log.parent.mkdir(parents=True, exist_ok=True)
+        fh = log.open("w")
+        popen = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", *args], stdout=fh,
+                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        fh.close()  # the child holds its own descriptor
+        p = Proc(name, popen, log, expected_exit)
+        self.procs.append(p)
+        return p
+
+    def stop(self, p: Proc, timeout_s: float = 20.0) -> int | None:
+        if p.popen.poll() is None:
+            p.popen.send_signal(signal.SIGINT)
+            try:
+                p.popen.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                p.popen.kill()
+                p.popen.wait(timeout=timeout_s)
+        return p.popen.returncode
+
+    def stop_all(self, timeout_s: float = 20.0) -> None:
+        for p in reversed(self.procs):
+            self.stop(p, timeout_s)
+
+    def failed(self) -> Proc | None:
+        """A process that exited when it should not have, or with an error."""
+        for p in self.procs:
+            rc = p.popen.poll()
+            if rc is not None and (rc != 0 or not p.expected_exit):
+                return p
+        return None
+
+
+def wait_for_line(log: Path, prefix: str, proc: subprocess.Popen, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        try:
+            if any(line.startswith(prefix) for line in log.read_text().splitlines()):
+                return True
+        except OSError:
+            pass
+        if proc.poll() is not None:
+            return False
+        time.sleep(0.05)
+    return False
+
+
+def run_up(scenario_file: Path, n_agents: int, run_dir: Path, lockstep: bool, speed: float,
+           fleet_name: str, echo=print, mission_timeout_s: float = 3600.0) -> tuple[int, Fleet]:
+    """Run the mission; returns (exit code, the fleet's processes for the caller's report)."""
+    fleet = Fleet(run_dir)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    common = ["--connect", endpoint, "--fleet", fleet_name, "--scenario", str(scenario_file),
+              "--agents", str(n_agents)]
+    mode = ["--mode", "lockstep" if lockstep else "realtime"]
+    try:
+        router = fleet.start("router", ["router", "--listen", endpoint])
+        if not wait_for_line(router.log, "ready", router.popen, 30.0):
+            echo(f"error: the router did not start\n{router.tail()}")
+            return 1, fleet
+        fleet.start("recorder", ["record", *common, *mode, "--out", str(run_dir)],
+                    expected_exit=True)
+        fleet.start("leader", ["leader", *common, *mode])
+        for i in range(1, n_agents + 1):
+            fleet.start(f"agent{i}", ["agent", "--id", str(i), *common, *mode])
+        world = fleet.start("world", ["world", *common, *mode, "--speed", str(speed)],
+                            expected_exit=True)
+        echo(f"fleet '{fleet_name}' started: " + ", ".join(
+            f"{p.name} (pid {p.popen.pid})" for p in fleet.procs))
+        end = time.monotonic() + mission_timeout_s
+        while world.popen.poll() is None and time.monotonic() < end:
+            bad = fleet.failed()
+            if bad is not None and bad is not world:
+                echo(f"error: {bad.name} (pid {bad.popen.pid}) exited with "
+                     f"{bad.popen.returncode}\n{bad.tail()}")
+                return 1, fleet
+            time.sleep(0.1)
+        if world.popen.returncode != 0:
+            echo(f"error: world exited with {world.popen.returncode}\n{world.tail()}")
+            return 1, fleet
+        for p in fleet.procs:  # the world is done: stop the others, the recorder last
+            if p.name not in ("recorder", "router", "world"):
+                fleet.stop(p)
+        recorder = next(p for p in fleet.procs if p.name == "recorder")
+        try:
+            recorder.popen.wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            fleet.stop(recorder)
+        if recorder.popen.returncode != 0:
+            echo(f"error: recorder exited with {recorder.popen.returncode}\n{recorder.tail()}")
+            return 1, fleet
+        return 0, fleet
+    except KeyboardInterrupt:
+        echo("interrupted: stopping the fleet")
+        return 130, fleet
+    finally:
+        fleet.stop_all()

@@ -1,0 +1,50 @@
+"""Two client sessions through a real router process: publish/subscribe and liveliness."""
+
+from __future__ import annotations
+
+import threading
+
+from conftest import wait_for
+
+from dfcoa_net.config import NetworkConfig
+from dfcoa_net.net import keys
+from dfcoa_net.net.session import FleetSession
+
+
+def test_pub_sub_through_the_router(router):
+    net = NetworkConfig(connect=[router.endpoint], fleet="t1")
+    got: list[tuple[str, bytes]] = []
+    lock = threading.Lock()
+
+    def on(key, payload):
+        with lock:
+            got.append((key, payload))
+
+    with FleetSession(net) as a, FleetSession(net) as b:
+        b.subscribe(keys.sensors("t1", 3), on)
+        pub = a.publisher(keys.sensors("t1", 3))
+        other = a.publisher(keys.sensors("t1", 4))
+        assert b.subscriptions == [keys.sensors("t1", 3)]
+        # declarations propagate through the router asynchronously: publish until one arrives
+        assert wait_for(lambda: (pub.put(b"hello"), len(got) > 0)[1])
+        other.put(b"not for agent 3")
+        pub.put(b"last")
+        assert wait_for(lambda: any(p == b"last" for _, p in got))
+    assert all(k == keys.sensors("t1", 3) for k, _ in got)
+    assert b"not for agent 3" not in [p for _, p in got]
+
+
+def test_liveliness_token_goes_with_its_session(router):
+    net = NetworkConfig(connect=[router.endpoint], fleet="t2")
+    events: list[tuple[str, str, bool]] = []
+    with FleetSession(net) as watcher:
+        watcher.watch_alive(lambda role, ident, up: events.append((role, ident, up)))
+        agent = FleetSession(net)
+        agent.declare_alive("agent", 7)
+        assert wait_for(lambda: ("agent", "7", True) in events)
+        assert agent.close()
+        assert wait_for(lambda: ("agent", "7", False) in events)
+
+
+def test_router_stops_cleanly_on_sigint(router):
+    assert router.stop() == 0

@@ -1,0 +1,162 @@
+"""``dfcoa-net world``: the world server as its own OS process (DESIGN.md sections 1-4).
+
+The only clock and the only holder of ground truth. Lockstep tick k: publish clock(k), wait for
+VL(k), publish every live UGV's sensors(k), wait until every live agent answered cmd(k) (a
+deadline counts a miss and holds that agent's last command), integrate once, publish
+truth(k) = the poses at the start of tick k, the twists applied during it, alive flags and
+collisions. Realtime: tick every dt/speed of wall time and apply the newest commands.
+
+Before tick 0 it waits for the liveliness tokens of the leader, the recorder and every agent, so
+nothing is missed at the start. It ends settle_s after the VL reports the goal (or at the
+duration cap) and exits 0.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+
+import numpy as np
+
+from dfcoa_net.config import NetworkConfig, Scenario
+from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.net import keys, messages
+from dfcoa_net.net.session import FleetSession
+from dfcoa_net.run.engine import fleet_setup, make_world
+from dfcoa_net.state import TruthFrame
+
+
+class _Inbox:
+    """What the world is waiting for, filled from zenoh's threads."""
+
+    def __init__(self, n: int):
+        self.cond = threading.Condition()
+        self.vl: dict[int, object] = {}
+        self.cmds: dict[int, object] = {}  # agent id -> newest Command
+        self.cmd_arrival: dict[int, float] = {}  # agent id -> perf_counter at arrival
+        self.alive: set[tuple[str, str]] = set()
+        self.n = n
+
+
+def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: NetworkConfig,
+              lockstep: bool = True, speed: float = 1.0, startup_timeout_s: float = 60.0,
+              cmd_deadline_s: float = 5.0, need_recorder: bool = True) -> int:
+    setup = fleet_setup(scenario, grid, n_agents, scenario.seed)
+    world = make_world(setup)
+    limits = messages.Limits(max_agents=n_agents, max_beams=scenario.lidar.num_beams)
+    drops = messages.DropCounter()
+    box = _Inbox(n_agents)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+
+    def on_vl(_key: str, payload: bytes) -> None:
+        try:
+            vl = messages.decode_vl_state(payload, limits)
+        except messages.DecodeError as exc:
+            drops.count(exc)
+            return
+        with box.cond:
+            box.vl[vl.tick] = vl
+            box.cond.notify_all()
+
+    def on_cmd(key: str, payload: bytes) -> None:
+        try:
+            cmd = messages.decode_cmd(payload, limits)
+        except messages.DecodeError as exc:
+            drops.count(exc)
+            return
+        if keys.parse_agent_id(key, fs.fleet) != cmd.agent_id:
+            drops.count(messages.DecodeError("cmd", "agent id does not match the key"))
+            return
+        with box.cond:
+            prev = box.cmds.get(cmd.agent_id)
+            if prev is not None and (cmd.tick, cmd.seq) <= (prev.tick, prev.seq):
+                drops.count(messages.DecodeError("cmd", "old tick or seq"))
+                return
+            box.cmds[cmd.agent_id] = cmd
+            box.cmd_arrival[cmd.agent_id] = time.perf_counter()
+            box.cond.notify_all()
+
+    def on_alive(role: str, ident: str, up: bool) -> None:
+        with box.cond:
+            (box.alive.add if up else box.alive.discard)((role, ident))
+            box.cond.notify_all()
+
+    def wait(pred, timeout_s: float) -> bool:
+        end = time.monotonic() + timeout_s
+        with box.cond:
+            while not pred():
+                left = end - time.monotonic()
+                if left <= 0 or stop.is_set():
+                    return pred()
+                box.cond.wait(min(left, 0.2))
+            return True
+
+    fs = FleetSession(net)
+    try:
+        clock_pub = fs.publisher(keys.clock(fs.fleet))
+        truth_pub = fs.publisher(keys.truth(fs.fleet))
+        sensor_pubs = [fs.publisher(keys.sensors(fs.fleet, i + 1), reliable_block=lockstep)
+                       for i in range(n_agents)]
+        fs.subscribe(keys.vl_state(fs.fleet), on_vl)
+        fs.subscribe(keys.all_cmds(fs.fleet), on_cmd)
+        fs.watch_alive(on_alive)
+        fs.declare_alive("world", "0")
+        needed = {("leader", "primary")} | {("agent", str(i + 1)) for i in range(n_agents)}
+        if need_recorder:
+            needed.add(("recorder", "0"))
+        if not wait(lambda: needed <= box.alive, startup_timeout_s):
+            missing = ", ".join(f"{r} {i}" for r, i in sorted(needed - box.alive))
+            print(f"error: not alive after {startup_timeout_s:.0f} s: {missing}", flush=True)
+            return 3
+        return _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
+                     stop, clock_pub, truth_pub, sensor_pubs)
+    finally:
+        fs.close()
+
+
+def _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait, stop,
+          clock_pub, truth_pub, sensor_pubs) -> int:
+    dt = scenario.dt_s
+    settle_ticks = int(round(scenario.settle_s / dt))
+    goal_tick = None
+    last_cmd = np.zeros((n_agents, 2))
+    t_start = time.perf_counter()
+    for k in range(scenario.n_ticks):
+        if stop.is_set():
+            break
+        if not lockstep:  # realtime: tick k starts at k * dt / speed of wall time
+            delay = t_start + k * dt / speed - time.perf_counter()
+            if delay > 0 and stop.wait(delay):
+                break
+        clock_pub.put(messages.encode_clock(k, k * dt))
+        if lockstep and not wait(lambda k=k: k in box.vl, cmd_deadline_s):
+            print(f"warning: no VL state for tick {k}", flush=True)
+        with box.cond:
+            vl = box.vl.get(k) if lockstep else (box.vl[max(box.vl)] if box.vl else None)
+            for t in [t for t in box.vl if t < k - 64]:
+                del box.vl[t]
+        frames = world.sense()
+        for f in frames:
+            sensor_pubs[f.agent_id - 1].put(messages.encode_sensors(f))
+        live_ids = {f.agent_id for f in frames}
+        if lockstep:
+            wait(lambda k=k, ids=live_ids: all(
+                box.cmds.get(i) is not None and box.cmds[i].tick >= k for i in ids),
+                cmd_deadline_s)
+        with box.cond:
+            for i in live_ids:
+                c = box.cmds.get(i)
+                if c is not None and (not lockstep or c.tick == k):
+                    last_cmd[i - 1] = (c.v_mps, c.w_radps)
+        poses_before, alive = world.poses.copy(), world.alive.copy()
+        truth = world.step(last_cmd)
+        truth_pub.put(messages.encode_truth(TruthFrame(k, k * dt, poses_before, truth.twists,
+                                                        alive, truth.collisions)))
+        if vl is not None and vl.goal_reached and goal_tick is None:
+            goal_tick = k
+        if goal_tick is not None and k - goal_tick >= settle_ticks:
+            break
+    return 0
