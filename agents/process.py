@@ -33,6 +33,8 @@ class Pairing:
         self._keep = keep_ticks
 
     def add_vl(self, vl) -> list:
+        if vl.tick in self._vl:
+            return []  # the first VL(k) wins: a replayed old tick changes nothing
         self._vl[vl.tick] = vl
         if self._newest is None or vl.tick > self._newest.tick:
             self._newest = vl
@@ -74,7 +76,7 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
         try:
             vl = messages.decode_vl_state(payload, limits)
         except messages.DecodeError as exc:
-            drops.count(exc)
+            drops.note(exc)
             return
         with lock:
             for item in pairing.add_vl(vl):
@@ -84,14 +86,24 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
         try:
             frame = messages.decode_sensors(payload, limits)
         except messages.DecodeError as exc:
-            drops.count(exc)
+            drops.note(exc)
             return
         if frame.agent_id != agent_id:
-            drops.count(messages.DecodeError("sensors", "another agent's frame"))
+            drops.note(messages.DecodeError("sensors", "agent", "another agent's frame"))
             return
         with lock:
             for item in pairing.add_sensors(frame):
                 work.put(item)
+
+    world_seen = threading.Event()
+
+    def on_alive(role: str, _ident: str, up: bool) -> None:
+        # the mission ends with the world: leave cleanly once it has come and gone
+        if role == "world":
+            if up:
+                world_seen.set()
+            elif world_seen.is_set():
+                stop.set()
 
     fs = FleetSession(net)
     try:
@@ -99,6 +111,7 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
         status_pub = fs.publisher(keys.status(fs.fleet, agent_id), reliable_block=lockstep)
         fs.subscribe(keys.vl_state(fs.fleet), on_vl)
         fs.subscribe(keys.sensors(fs.fleet, agent_id), on_sensors)
+        fs.watch_alive(on_alive)
         fs.declare_alive("agent", agent_id)  # after the subscriptions: ready means ready
         # the decentralisation invariant, stated where a test (and a user) can read it
         print(f"subscriptions: {' '.join(fs.subscriptions)}", flush=True)
@@ -111,5 +124,6 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
             cmd_pub.put(messages.encode_cmd(cmd))
             status_pub.put(messages.encode_status(status))
     finally:
+        print(drops.summary(), flush=True)
         fs.close()
     return 0

@@ -300,6 +300,10 @@ def up(
     out: Annotated[Path | None,
                    typer.Option(help="Run directory (default runs/<utc>-<scenario>).")] = None,
     fleet: FleetOpt = "default",
+    connect: Annotated[str | None, typer.Option(
+        help="Use this router (e.g. another host's) instead of starting one.")] = None,
+    only: Annotated[str | None, typer.Option(
+        help="Start only these: world, leader, recorder, agents[:3,4 or 1-4].")] = None,
 ) -> None:
     """Start router, world, recorder, leader and N agents as separate OS processes, run the
     mission, stop them all cleanly and print the Table 5 report."""
@@ -323,8 +327,16 @@ def up(
     run_dir.mkdir(parents=True, exist_ok=True)
     scen_file = run_dir / "scenario.toml"
     write_atomic(scen_file, scenario_toml(sc))
-    rc, procs = run_up(scen_file, sc.formation.n_agents, run_dir, mode == Mode.lockstep, speed,
-                       fleet, echo=lambda m: console.print(m, highlight=False, markup=False))
+    from dfcoa_net.run.supervisor import parse_only
+
+    try:
+        parse_only(only, sc.formation.n_agents)
+    except ValueError as exc:
+        raise _fail(str(exc)) from exc
+    rc, _procs = run_up(scen_file, sc.formation.n_agents, run_dir, mode == Mode.lockstep,
+                        speed, fleet, echo=lambda m: console.print(m, highlight=False,
+                                                                     markup=False),
+                        connect=connect, only=only)
     metrics_file = run_dir / "metrics.json"
     if metrics_file.exists():
         console.print(console_table(json.loads(metrics_file.read_text())))

@@ -36,6 +36,7 @@ class _Inbox:
         self.cmds: dict[int, object] = {}  # agent id -> newest Command
         self.cmd_arrival: dict[int, float] = {}  # agent id -> perf_counter at arrival
         self.alive: set[tuple[str, str]] = set()
+        self.tick = 0  # the tick being run: commands for later ticks cannot be genuine
         self.n = n
 
 
@@ -55,9 +56,12 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netwo
         try:
             vl = messages.decode_vl_state(payload, limits)
         except messages.DecodeError as exc:
-            drops.count(exc)
+            drops.note(exc)
             return
         with box.cond:
+            if vl.tick in box.vl or (lockstep and vl.tick < box.tick):
+                drops.note(messages.DecodeError("vl_state", "stale", "old or repeated tick"))
+                return  # the first VL(k) wins
             box.vl[vl.tick] = vl
             box.cond.notify_all()
 
@@ -65,15 +69,18 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netwo
         try:
             cmd = messages.decode_cmd(payload, limits)
         except messages.DecodeError as exc:
-            drops.count(exc)
+            drops.note(exc)
             return
         if keys.parse_agent_id(key, fs.fleet) != cmd.agent_id:
-            drops.count(messages.DecodeError("cmd", "agent id does not match the key"))
+            drops.note(messages.DecodeError("cmd", "agent", "id does not match the key"))
             return
         with box.cond:
             prev = box.cmds.get(cmd.agent_id)
             if prev is not None and (cmd.tick, cmd.seq) <= (prev.tick, prev.seq):
-                drops.count(messages.DecodeError("cmd", "old tick or seq"))
+                drops.note(messages.DecodeError("cmd", "stale", "old tick or seq"))
+                return
+            if cmd.tick > box.tick:
+                drops.note(messages.DecodeError("cmd", "range", "answers a tick not yet sent"))
                 return
             box.cmds[cmd.agent_id] = cmd
             box.cmd_arrival[cmd.agent_id] = time.perf_counter()
@@ -114,6 +121,7 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netwo
         return _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
                      stop, clock_pub, truth_pub, sensor_pubs)
     finally:
+        print(drops.summary(), flush=True)
         fs.close()
 
 
@@ -131,6 +139,8 @@ def _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
             delay = t_start + k * dt / speed - time.perf_counter()
             if delay > 0 and stop.wait(delay):
                 break
+        with box.cond:
+            box.tick = k
         clock_pub.put(messages.encode_clock(k, k * dt))
         if lockstep and not wait(lambda k=k: k in box.vl, cmd_deadline_s):
             print(f"warning: no VL state for tick {k}", flush=True)

@@ -203,6 +203,19 @@ class DropCounter:
         """``record`` a rejected message; True when it should be logged now."""
         return self.record(err.topic, err.reason)
 
+    def note(self, err: DecodeError, log: Callable[[str], None] = print) -> None:
+        """Count a rejected message and log it, rate-limited (a flood logs one line per key)."""
+        if self.count(err):
+            more = self.take_since_log(err.topic, err.reason) - 1
+            extra = f" (+{more} more since the last line)" if more > 0 else ""
+            log(f"dropped a {err.topic} message: {err.reason}"
+                f"{': ' + err.detail if err.detail else ''}{extra}")
+
+    def summary(self) -> str:
+        """One line for a process's exit: the total and the count per topic/reason."""
+        parts = ", ".join(f"{t}/{r}={n}" for (t, r), n in sorted(self.counts.items()))
+        return f"dropped {self.total} invalid messages" + (f": {parts}" if parts else "")
+
     def take_since_log(self, topic: str, reason: str) -> int:
         """Drops of this key since this was last called (for "N more dropped" log lines)."""
         return self._since_log.pop((topic, reason), 0)

@@ -34,13 +34,24 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netw
         try:
             ticks.put(messages.decode_clock(payload, limits))
         except messages.DecodeError as exc:
-            drops.count(exc)
+            drops.note(exc)
+
+    world_seen = threading.Event()
+
+    def on_alive(role: str, _ident: str, up: bool) -> None:
+        # the mission ends with the world: leave cleanly once it has come and gone
+        if role == "world":
+            if up:
+                world_seen.set()
+            elif world_seen.is_set():
+                stop.set()
 
     fs = FleetSession(net)
     try:
         state_pub = fs.publisher(keys.vl_state(fs.fleet), reliable_block=lockstep)
         plan_pub = fs.publisher(keys.vl_plan(fs.fleet))
         fs.subscribe(keys.clock(fs.fleet), on_clock)
+        fs.watch_alive(on_alive)
         fs.declare_alive("leader", "primary")
         plan_msg = messages.encode_vl_plan(setup.plan.waypoints, setup.plan.stats.expanded,
                                            setup.plan.length_m, setup.plan.stats.seconds)
@@ -61,5 +72,6 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netw
             if clock.tick % plan_every_ticks == 0:
                 plan_pub.put(plan_msg)
     finally:
+        print(drops.summary(), flush=True)
         fs.close()
     return 0

@@ -36,16 +36,21 @@ class Collector:
         self.cmds: dict[int, dict[int, object]] = {}
         self.status: dict[int, dict[int, object]] = {}
 
-    def add(self, kind: str, msg) -> None:
+    def add(self, kind: str, msg) -> bool:
+        """Store a message; the first one per (kind, tick, agent) wins, so a replayed old
+        message changes nothing. False when it was such a repeat."""
         with self.lock:
             if kind == "truth":
-                self.truth[msg.tick] = msg
+                store, key = self.truth, msg.tick
             elif kind == "vl_state":
-                self.vl[msg.tick] = msg
-            elif kind == "cmd":
-                self.cmds.setdefault(msg.tick, {})[msg.agent_id] = msg
-            elif kind == "status":
-                self.status.setdefault(msg.tick, {})[msg.agent_id] = msg
+                store, key = self.vl, msg.tick
+            else:
+                store = (self.cmds if kind == "cmd" else self.status).setdefault(msg.tick, {})
+                key = msg.agent_id
+            if key in store:
+                return False
+            store[key] = msg
+            return True
 
     def recording(self, rec: Recording) -> Recording:
         with self.lock:
@@ -78,9 +83,10 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Ne
         if kind is None:
             return
         try:
-            col.add(kind, decoders[kind](payload, limits))
+            if not col.add(kind, decoders[kind](payload, limits)):
+                drops.note(messages.DecodeError(kind, "stale", "repeated tick"))
         except messages.DecodeError as exc:
-            drops.count(exc)
+            drops.note(exc)
 
     def on_alive(role: str, _ident: str, up: bool) -> None:
         if role == "world":
@@ -97,6 +103,7 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Ne
         while not stop.wait(0.2):
             pass
     finally:
+        print(drops.summary(), flush=True)
         fs.close()
     rec = Recording.empty(scenario, n_agents, scenario.seed, setup.offsets, setup.plan,
                           run_mode=run_mode)

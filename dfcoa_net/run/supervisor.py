@@ -92,49 +92,108 @@ def wait_for_line(log: Path, prefix: str, proc: subprocess.Popen, timeout_s: flo
     return False
 
 
+ROLES = ("world", "leader", "recorder")
+
+
+def parse_only(text: str | None, n_agents: int) -> tuple[set[str], list[int]]:
+    """``--only world,leader,recorder`` / ``--only agents:3,4`` / ``agents:1-4``: the roles and
+    agent ids this host starts (default: everything)."""
+    if not text:
+        return set(ROLES), list(range(1, n_agents + 1))
+    roles: set[str] = set()
+    ids: list[int] = []
+    in_agents = False
+    for tok in (t.strip() for t in text.split(",") if t.strip()):
+        if tok.startswith("agents:"):
+            in_agents, tok = True, tok[len("agents:"):]
+        if tok in ROLES:
+            roles.add(tok)
+            in_agents = False
+        elif tok == "agents":
+            ids.extend(range(1, n_agents + 1))
+        elif in_agents:
+            lo, _, hi = tok.partition("-")
+            if not (lo.isdigit() and (not hi or hi.isdigit())):
+                raise ValueError(f"--only: bad agent id {tok!r}")
+            ids.extend(range(int(lo), int(hi or lo) + 1))
+        else:
+            raise ValueError(f"--only: unknown part {tok!r} (world, leader, recorder, "
+                             "agents[:ids])")
+    bad = [i for i in ids if not 1 <= i <= n_agents]
+    if bad:
+        raise ValueError(f"--only: no agent {bad[0]} in a fleet of {n_agents}")
+    return roles, sorted(set(ids))
+
+
 def run_up(scenario_file: Path, n_agents: int, run_dir: Path, lockstep: bool, speed: float,
-           fleet_name: str, echo=print, mission_timeout_s: float = 3600.0) -> tuple[int, Fleet]:
-    """Run the mission; returns (exit code, the fleet's processes for the caller's report)."""
+           fleet_name: str, echo=print, connect: str | None = None, only: str | None = None,
+           mission_timeout_s: float = 3600.0) -> tuple[int, Fleet]:
+    """Run the mission; returns (exit code, the fleet's processes for the caller's report).
+
+    ``connect``: use that router (another host's, or one already running) instead of starting
+    one; ``only``: start just these roles (see ``parse_only``).
+    """
+    roles, agent_ids = parse_only(only, n_agents)
     fleet = Fleet(run_dir)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = connect or f"tcp/127.0.0.1:{free_port()}"
     common = ["--connect", endpoint, "--fleet", fleet_name, "--scenario", str(scenario_file),
               "--agents", str(n_agents)]
     mode = ["--mode", "lockstep" if lockstep else "realtime"]
     try:
-        router = fleet.start("router", ["router", "--listen", endpoint])
-        if not wait_for_line(router.log, "ready", router.popen, 30.0):
-            echo(f"error: the router did not start\n{router.tail()}")
-            return 1, fleet
-        fleet.start("recorder", ["record", *common, *mode, "--out", str(run_dir)],
-                    expected_exit=True)
-        fleet.start("leader", ["leader", *common, *mode])
-        for i in range(1, n_agents + 1):
-            fleet.start(f"agent{i}", ["agent", "--id", str(i), *common, *mode])
-        world = fleet.start("world", ["world", *common, *mode, "--speed", str(speed)],
-                            expected_exit=True)
-        echo(f"fleet '{fleet_name}' started: " + ", ".join(
+        if connect is None:
+            router = fleet.start("router", ["router", "--listen", endpoint])
+            if not wait_for_line(router.log, "ready", router.popen, 30.0):
+                echo(f"error: the router did not start\n{router.tail()}")
+                return 1, fleet
+        if "recorder" in roles:
+            fleet.start("recorder", ["record", *common, *mode, "--out", str(run_dir)],
+                        expected_exit=True)
+        if "leader" in roles:
+            fleet.start("leader", ["leader", *common, *mode], expected_exit=True)
+        for i in agent_ids:
+            fleet.start(f"agent{i}", ["agent", "--id", str(i), *common, *mode],
+                        expected_exit=True)
+        world = (fleet.start("world", ["world", *common, *mode, "--speed", str(speed)],
+                             expected_exit=True) if "world" in roles else None)
+        echo(f"fleet '{fleet_name}' via {endpoint}: " + ", ".join(
             f"{p.name} (pid {p.popen.pid})" for p in fleet.procs))
+        workers = [p for p in fleet.procs if p.name != "router"]
         end = time.monotonic() + mission_timeout_s
-        while world.popen.poll() is None and time.monotonic() < end:
+        # the mission ends when the world does (or, on a host without it, when every process
+        # here has left after the world went away)
+        while time.monotonic() < end:
             bad = fleet.failed()
-            if bad is not None and bad is not world:
+            if bad is not None:
                 echo(f"error: {bad.name} (pid {bad.popen.pid}) exited with "
                      f"{bad.popen.returncode}\n{bad.tail()}")
                 return 1, fleet
+            if world is not None and world.popen.poll() is not None:
+                break
+            if world is None and all(p.popen.poll() is not None for p in workers):
+                return 0, fleet
             time.sleep(0.1)
-        if world.popen.returncode != 0:
-            echo(f"error: world exited with {world.popen.returncode}\n{world.tail()}")
+        else:
+            echo(f"error: the mission did not end within {mission_timeout_s:.0f} s")
             return 1, fleet
-        for p in fleet.procs:  # the world is done: stop the others, the recorder last
-            if p.name not in ("recorder", "router", "world"):
-                fleet.stop(p)
-        recorder = next(p for p in fleet.procs if p.name == "recorder")
-        try:
-            recorder.popen.wait(timeout=120)
-        except subprocess.TimeoutExpired:
-            fleet.stop(recorder)
-        if recorder.popen.returncode != 0:
-            echo(f"error: recorder exited with {recorder.popen.returncode}\n{recorder.tail()}")
+        for p in workers:  # leader and agents leave by themselves; wait, then insist
+            if p.name.startswith(("agent", "leader")):
+                try:
+                    p.popen.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    fleet.stop(p)
+        recorder = next((p for p in fleet.procs if p.name == "recorder"), None)
+        if recorder is not None:
+            try:
+                recorder.popen.wait(timeout=120)
+            except subprocess.TimeoutExpired:
+                fleet.stop(recorder)
+            if recorder.popen.returncode != 0:
+                echo(f"error: recorder exited with {recorder.popen.returncode}\n"
+                     f"{recorder.tail()}")
+                return 1, fleet
+        bad = fleet.failed()
+        if bad is not None and bad.name != "router":
+            echo(f"error: {bad.name} exited with {bad.popen.returncode}\n{bad.tail()}")
             return 1, fleet
         return 0, fleet
     except KeyboardInterrupt:

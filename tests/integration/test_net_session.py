@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import threading
 
-from conftest import wait_for
+from netutil import wait_for
 
 from dfcoa_net.config import NetworkConfig
 from dfcoa_net.net import keys

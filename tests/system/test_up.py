@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from netutil import RouterProc, free_port
 
 TIMEOUT_S = 900
 
@@ -58,3 +59,41 @@ def test_lockstep_up_equals_simulate(scenario, tmp_path):
         subs = line.split()[1:]
         assert subs == [f"dfcoa/eq-{scenario}/vl/state", f"dfcoa/eq-{scenario}/ugv/{i}/sensors"]
     assert (tmp_path / "up" / "plots" / "trajectories.png").exists()
+
+
+@pytest.mark.slow
+def test_two_hosts_two_linked_routers(tmp_path):
+    """Host 1: router A + world, leader, recorder. Host 2: router B (linked to A) + 4 agents."""
+    a = RouterProc(free_port())
+    b = RouterProc(free_port(), ["--connect", a.endpoint])
+    try:
+        common = ["--agents", "4", "--scenario", "scenario1", "--fleet", "twohosts"]
+        host1 = subprocess.Popen(
+            [sys.executable, "-m", "dfcoa_net.cli", "up", *common, "--connect", a.endpoint,
+             "--only", "world,leader,recorder", "--out", str(tmp_path / "host1")],
+            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        host2 = subprocess.Popen(
+            [sys.executable, "-m", "dfcoa_net.cli", "up", *common, "--connect", b.endpoint,
+             "--only", "agents:1-4", "--out", str(tmp_path / "host2")],
+            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            out1, err1 = host1.communicate(timeout=TIMEOUT_S)
+            out2, err2 = host2.communicate(timeout=TIMEOUT_S)
+        finally:
+            for p in (host1, host2):
+                if p.poll() is None:
+                    p.kill()
+                    p.wait(timeout=30)
+        assert host1.returncode == 0, out1[-3000:] + err1[-2000:]
+        assert host2.returncode == 0, out2[-3000:] + err2[-2000:]
+    finally:
+        b.stop()
+        a.stop()
+    assert sorted(p.stem for p in (tmp_path / "host2" / "logs").glob("*.log")) == [
+        "agent1", "agent2", "agent3", "agent4"]
+    sim = _cli("simulate", "scenario1", "--out", str(tmp_path / "sim"), "--no-plots",
+               cwd=tmp_path)
+    assert sim.returncode == 0
+    got = json.loads((tmp_path / "host1" / "metrics.json").read_text())
+    ref = json.loads((tmp_path / "sim" / "metrics.json").read_text())
+    assert list(_differences(got, ref)) == [(".mode", "lockstep", "simulate")]

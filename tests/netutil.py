@@ -1,0 +1,51 @@
+"""Test helpers for real Zenoh on loopback: a router process on a free port, stopped by its
+own pid, and a bounded wait."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class RouterProc:
+    def __init__(self, port: int, extra: list[str] | None = None):
+        self.port = port
+        self.endpoint = f"tcp/127.0.0.1:{port}"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "dfcoa_net.cli", "router", "--listen", self.endpoint,
+             *(extra or [])], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "COLUMNS": "200"})
+        line = self.proc.stdout.readline()  # blocks until "ready" or the process ends
+        if not line.startswith("ready"):
+            self.stop()
+            raise RuntimeError(f"router did not start: {line!r} {self.proc.stderr.read()}")
+
+    def stop(self, timeout_s: float = 20.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=timeout_s)
+        return self.proc.returncode
+
+
+def wait_for(pred, timeout_s: float = 15.0, step_s: float = 0.02) -> bool:
+    """Poll ``pred`` until true or the bound runs out (a bound on work, not a timing assert)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(step_s)
+    return bool(pred())
