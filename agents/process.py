@@ -23,29 +23,38 @@ from dfcoa_net.run.engine import fleet_setup, make_agent
 
 
 class Pairing:
-    """Pairs sensor frames with the VL state of the same tick (lockstep) or the newest one."""
+    """Pairs sensor frames with the VL state of the same tick (lockstep) or the newest one.
+
+    Ticks only move forward: a frame no newer than the last one answered, or a VL state of a
+    tick already held, is refused (``add_*`` return None), so a replayed old message can
+    neither be answered nor disturb the filter.
+    """
 
     def __init__(self, lockstep: bool, keep_ticks: int = 64):
         self.lockstep = lockstep
         self._vl: dict[int, object] = {}
         self._newest = None
         self._pending = None
+        self._answered = -1
         self._keep = keep_ticks
 
-    def add_vl(self, vl) -> list:
-        if vl.tick in self._vl:
-            return []  # the first VL(k) wins: a replayed old tick changes nothing
+    def add_vl(self, vl) -> list | None:
+        if vl.tick in self._vl or (self._newest is not None
+                                   and vl.tick < self._newest.tick - self._keep):
+            return None
         self._vl[vl.tick] = vl
         if self._newest is None or vl.tick > self._newest.tick:
             self._newest = vl
-        for t in [t for t in self._vl if t < vl.tick - self._keep]:
+        for t in [t for t in self._vl if t < self._newest.tick - self._keep]:
             del self._vl[t]
         return self._ready()
 
-    def add_sensors(self, frame) -> list:
+    def add_sensors(self, frame) -> list | None:
+        if frame.tick <= self._answered or (self._pending is not None
+                                            and frame.tick <= self._pending.tick):
+            return None
         # a newer frame replaces an unanswered older one: answering stale ticks helps no one
-        if self._pending is None or frame.tick > self._pending.tick:
-            self._pending = frame
+        self._pending = frame
         return self._ready()
 
     def _ready(self) -> list:
@@ -56,6 +65,7 @@ class Pairing:
         if vl is None and self.lockstep:
             return []
         self._pending = None
+        self._answered = f.tick
         return [(f, vl)]
 
 
@@ -79,8 +89,11 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
             drops.note(exc)
             return
         with lock:
-            for item in pairing.add_vl(vl):
-                work.put(item)
+            ready = pairing.add_vl(vl)
+        if ready is None:
+            drops.note(messages.DecodeError("vl_state", "stale", "old or repeated tick"))
+        for item in ready or ():
+            work.put(item)
 
     def on_sensors(_key: str, payload: bytes) -> None:
         try:
@@ -92,8 +105,11 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
             drops.note(messages.DecodeError("sensors", "agent", "another agent's frame"))
             return
         with lock:
-            for item in pairing.add_sensors(frame):
-                work.put(item)
+            ready = pairing.add_sensors(frame)
+        if ready is None:
+            drops.note(messages.DecodeError("sensors", "stale", "old or repeated tick"))
+        for item in ready or ():
+            work.put(item)
 
     world_seen = threading.Event()
 

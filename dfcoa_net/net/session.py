@@ -52,7 +52,10 @@ class FleetSession:
         """Subscribe ``callback(key, payload_bytes)``; the key is recorded in ``subscriptions``."""
 
         def on_sample(sample: zenoh.Sample) -> None:
-            callback(str(sample.key_expr), sample.payload.to_bytes())
+            try:
+                callback(str(sample.key_expr), sample.payload.to_bytes())
+            except Exception as exc:  # noqa: BLE001 - a handler bug must not kill zenoh's thread
+                print(f"error: handler for {key} failed: {exc!r}", flush=True)
 
         sub = self.session.declare_subscriber(key, on_sample)
         self.subscriptions.append(key)

@@ -1,0 +1,120 @@
+"""Malformed and hostile bytes on every topic of a live fleet: everyone survives, nothing moves
+because of them (the lockstep figures still equal the reference run), the drops are counted."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import msgpack
+import numpy as np
+import pytest
+from netutil import RouterProc, free_port, wait_for
+
+from dfcoa_net.config import NetworkConfig
+from dfcoa_net.net import keys, messages
+from dfcoa_net.net.session import FleetSession
+from dfcoa_net.state import Command, SensorFrame, TruthFrame, VLState
+
+FLEET = "hostile"
+
+
+def _payloads(rng: np.random.Generator) -> list[bytes]:
+    """One of each kind of garbage, for any topic."""
+    good_cmd = messages.encode_cmd(Command(1, 1, 0, 0.5, 0.1, 0.001))
+    return [
+        rng.bytes(int(rng.integers(0, 300))),  # random
+        good_cmd[: len(good_cmd) // 2],  # truncated
+        b"\xdb\xff\xff\xff\xff" + b"x" * 16,  # str32 claiming 4 GiB
+        b"\xc6\xff\xff\xff\xf0" + b"\x00" * 16,  # bin32 claiming 4 GiB
+        b"\xdd\xff\xff\xff\xff",  # array32 claiming 4 G items
+        messages.encode_cmd(Command(1, 1, 0, float("nan"), 0.0, 0.0)),  # NaN
+        messages.encode_cmd(Command(1, 1, 0, float("inf"), 0.0, 0.0)),  # Inf
+        msgpack.packb({"v": 1, "k": "cmd", "agent_id": "one", "tick": 1, "seq": 0,
+                       "v_mps": "fast", "w_radps": None, "compute_s": 0.0}),  # wrong types
+        messages.encode_cmd(Command(99, 1, 0, 0.5, 0.0, 0.0)),  # unknown id
+        msgpack.packb({"v": 99, "k": "cmd"}),  # unknown version
+    ]
+
+
+def _old_tick_messages() -> dict[str, bytes]:
+    """Well-formed messages of tick 1, sent once the run is far past it."""
+    z3 = np.zeros(3)
+    return {
+        keys.vl_state(FLEET): messages.encode_vl_state(
+            VLState(1, 0.1, np.array([1.0, 1.0, 0.0]), np.array([0.3, 0.0]), False, 0.0)),
+        keys.cmd(FLEET, 2): messages.encode_cmd(Command(2, 1, 0, 0.6, 1.0, 0.0)),
+        keys.sensors(FLEET, 3): messages.encode_sensors(SensorFrame(
+            3, 1, 0.1, -np.pi, np.pi / 180, np.full(360, 1.0, np.float32), z3, np.zeros(2))),
+        keys.truth(FLEET): messages.encode_truth(TruthFrame(
+            1, 0.1, np.zeros((4, 3)), np.zeros((4, 2)), np.ones(4, bool), [])),
+        keys.clock(FLEET): messages.encode_clock(1, 0.1),
+    }
+
+
+@pytest.mark.slow
+def test_garbage_on_every_topic_changes_nothing(tmp_path):
+    router = RouterProc(free_port())
+    topics = [keys.clock(FLEET), keys.truth(FLEET), keys.vl_state(FLEET), keys.vl_plan(FLEET),
+              *(f(FLEET, i) for i in (1, 2, 3, 4, 99) for f in (keys.sensors, keys.cmd,
+                                                                 keys.status))]
+    sent = 0
+    try:
+        up = subprocess.Popen(
+            [sys.executable, "-m", "dfcoa_net.cli", "up", "--agents", "4", "--scenario",
+             "scenario1", "--fleet", FLEET, "--connect", router.endpoint, "--out",
+             str(tmp_path / "up")], cwd=tmp_path, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True)
+        try:
+            ticks: list[int] = []
+            with FleetSession(NetworkConfig(connect=[router.endpoint], fleet=FLEET)) as fs:
+                def on_clock(_key: str, payload: bytes) -> None:
+                    try:  # our own garbage comes back on this topic too
+                        ticks.append(messages.decode_clock(payload, messages.DEFAULT_LIMITS).tick)
+                    except messages.DecodeError:
+                        pass
+
+                fs.subscribe(keys.clock(FLEET), on_clock)
+                assert wait_for(lambda: bool(ticks) and ticks[-1] >= 50, timeout_s=300)
+                pubs = {t: fs.publisher(t) for t in topics}
+                rng = np.random.default_rng(0)
+                old = _old_tick_messages()
+                for _round in range(15):
+                    if up.poll() is not None:
+                        break
+                    for pub in pubs.values():
+                        for payload in _payloads(rng):
+                            pub.put(payload)
+                            sent += 1
+                    for t, payload in old.items():
+                        pubs[t].put(payload)
+                        sent += 1
+                    time.sleep(0.2)
+            out, err = up.communicate(timeout=900)
+        finally:
+            if up.poll() is None:
+                up.kill()
+                up.wait(timeout=30)
+    finally:
+        router.stop()
+    assert up.returncode == 0, out[-3000:] + err[-2000:]
+    assert sent > 1000
+    ref = subprocess.run([sys.executable, "-m", "dfcoa_net.cli", "simulate", "scenario1",
+                          "--out", str(tmp_path / "sim"), "--no-plots"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=900, check=False)
+    assert ref.returncode == 0
+    got = json.loads((tmp_path / "up" / "metrics.json").read_text())
+    want = json.loads((tmp_path / "sim" / "metrics.json").read_text())
+    for key in ("fce_rms_m", "fse_rms_m", "vce_rms", "min_inter_vehicle_m", "loc_rms_m",
+                "collisions", "ticks", "time_to_goal_s"):
+        assert got[key] == pytest.approx(want[key], abs=1e-9), key
+    assert got["invalid_messages"] > 0  # the recorder's own count, in metrics.json
+    logs = tmp_path / "up" / "logs"
+    for name in ("world", "leader", "agent1", "agent2", "agent3", "agent4", "recorder"):
+        last = [ln for ln in (logs / f"{name}.log").read_text().splitlines()
+                if ln.startswith("dropped ") and "invalid messages" in ln]
+        assert last, name
+        n = int(last[-1].split()[1])
+        assert n > 0, (name, last[-1])

@@ -1,0 +1,48 @@
+"""The agent process's pairing of sensor frames with VL states (lockstep and realtime)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace as NS
+
+from dfcoa_net.agents.process import Pairing
+
+
+def vl(t):
+    return NS(tick=t)
+
+
+def frame(t):
+    return NS(tick=t)
+
+
+def test_lockstep_waits_for_the_same_tick_in_either_order():
+    p = Pairing(lockstep=True)
+    assert p.add_sensors(frame(0)) == []  # VL(0) not here yet
+    out = p.add_vl(vl(0))
+    assert [(f.tick, v.tick) for f, v in out] == [(0, 0)]
+    assert p.add_vl(vl(1)) == []
+    assert [(f.tick, v.tick) for f, v in p.add_sensors(frame(1))] == [(1, 1)]
+
+
+def test_replayed_or_old_messages_are_refused():
+    p = Pairing(lockstep=True)
+    p.add_vl(vl(0))
+    p.add_sensors(frame(0))
+    assert p.add_sensors(frame(0)) is None  # already answered
+    assert p.add_vl(vl(0)) is None  # the first VL(0) won
+    p.add_vl(vl(5))
+    assert p.add_sensors(frame(3)) == []  # newer than answered, waits for VL(3)
+    assert p.add_sensors(frame(2)) is None  # older than the pending frame
+    assert [(f.tick, v.tick) for f, v in p.add_sensors(frame(5))] == [(5, 5)]
+    assert p.add_sensors(frame(3)) is None  # older than the answered one
+
+
+def test_realtime_uses_the_newest_vl():
+    p = Pairing(lockstep=False)
+    out = p.add_sensors(frame(0))  # no VL yet: answered at once (the agent brakes: no_leader)
+    assert len(out) == 1 and out[0][0].tick == 0 and out[0][1] is None
+    p = Pairing(lockstep=False)
+    p.add_vl(vl(3))
+    p.add_vl(vl(7))
+    out = p.add_sensors(frame(8))
+    assert [(f.tick, v.tick) for f, v in out] == [(8, 7)]
