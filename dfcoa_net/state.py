@@ -95,3 +95,7 @@ class TruthFrame:
     twists: np.ndarray  # (N, 2) applied [v, omega]
     alive: np.ndarray  # (N,) bool
     collisions: list[tuple[int, str]] = field(default_factory=list)  # (agent index, "map"|"robot")
+    # networked runs: per agent, sensors(k) published -> cmd(k) received at the world (ms, one
+    # clock, so valid across hosts; nan: no answer in time), and how many missed the deadline
+    latency_ms: np.ndarray | None = None
+    deadline_misses: int = 0

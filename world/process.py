@@ -149,6 +149,7 @@ def _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
             for t in [t for t in box.vl if t < k - 64]:
                 del box.vl[t]
         frames = world.sense()
+        sent_at = time.perf_counter()
         for f in frames:
             sensor_pubs[f.agent_id - 1].put(messages.encode_sensors(f))
         live_ids = {f.agent_id for f in frames}
@@ -156,15 +157,23 @@ def _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
             wait(lambda k=k, ids=live_ids: all(
                 box.cmds.get(i) is not None and box.cmds[i].tick >= k for i in ids),
                 cmd_deadline_s)
+        latency_ms = np.full(n_agents, np.nan)
+        misses = 0
         with box.cond:
             for i in live_ids:
                 c = box.cmds.get(i)
+                if c is not None and c.tick == k:
+                    # one clock (this process's), so the round trip is valid across hosts
+                    latency_ms[i - 1] = (box.cmd_arrival[i] - sent_at) * 1e3
+                else:
+                    misses += 1  # no answer to tick k in time: the last command is held
                 if c is not None and (not lockstep or c.tick == k):
                     last_cmd[i - 1] = (c.v_mps, c.w_radps)
         poses_before, alive = world.poses.copy(), world.alive.copy()
         truth = world.step(last_cmd)
         truth_pub.put(messages.encode_truth(TruthFrame(k, k * dt, poses_before, truth.twists,
-                                                        alive, truth.collisions)))
+                                                        alive, truth.collisions, latency_ms,
+                                                        misses)))
         if vl is not None and vl.goal_reached and goal_tick is None:
             goal_tick = k
         if goal_tick is not None and k - goal_tick >= settle_ticks:

@@ -173,6 +173,8 @@ class TruthMsg(_Ticked):
     twists: WireArray
     alive: WireArray
     collisions: tuple[tuple[Int, Literal["map", "robot"]], ...]
+    latency_ms: WireArray
+    deadline_misses: Int
 
 
 MODELS: dict[str, type[_Msg]] = dict(zip(KINDS, (
@@ -186,7 +188,8 @@ def unpack_limits(kind: str, limits: Limits = DEFAULT_LIMITS) -> UnpackLimits:
     bins = {"clock": (), "vl_state": (24, 16), "vl_plan": (16 * L.max_waypoints,),
             "sensors": (4 * L.max_beams, 24, 16), "cmd": (),
             "status": (24, 72, 16 * L.max_neighbours),
-            "truth": (24 * L.max_agents, 16 * L.max_agents, L.max_agents)}[kind]
+            "truth": (24 * L.max_agents, 16 * L.max_agents, L.max_agents,
+                      8 * L.max_agents)}[kind]
     n_fields = len(MODELS[kind].model_fields)
     n_list = max(2, L.max_agents) if kind == "truth" else 2
     overhead = 64 * n_fields + (16 * L.max_agents if kind == "truth" else 0)
@@ -243,7 +246,10 @@ def encode_truth(m: TruthFrame) -> bytes:
     return _pack("truth", tick=int(m.tick), stamp_s=float(m.stamp_s),
                  poses=pack_array(m.poses, F8), twists=pack_array(m.twists, F8),
                  alive=pack_array(m.alive, B1),
-                 collisions=[[int(i), str(kind)] for i, kind in m.collisions])
+                 collisions=[[int(i), str(kind)] for i, kind in m.collisions],
+                 latency_ms=pack_array(np.full(len(m.poses), np.nan) if m.latency_ms is None
+                                       else m.latency_ms, F8),
+                 deadline_misses=int(m.deadline_misses))
 
 
 _ENCODERS: dict[type, Callable[..., bytes]] = {
@@ -329,7 +335,13 @@ def _truth(m: TruthMsg, L: Limits, _expect) -> TruthFrame:
     idx = [i for i, _ in m.collisions]
     if any(i >= n for i in idx) or len(set(idx)) != len(idx):  # one event per robot per tick
         raise DecodeError("truth", "value", "collision index out of range or repeated")
-    return TruthFrame(m.tick, m.stamp_s, poses, twists, alive, [tuple(c) for c in m.collisions])
+    lat = unpack_array("truth", "latency_ms", m.latency_ms, F8, (n,))
+    if not np.all(np.isnan(lat) | ((lat >= 0) & (lat <= 1e7))):
+        raise DecodeError("truth", "range", "latency_ms must be nan or in [0, 1e7]")
+    if not 0 <= m.deadline_misses <= n:
+        raise DecodeError("truth", "range", "deadline_misses must be in [0, N]")
+    return TruthFrame(m.tick, m.stamp_s, poses, twists, alive, [tuple(c) for c in m.collisions],
+                      lat, int(m.deadline_misses))
 
 
 _BUILDERS = dict(zip(KINDS[1:], (_vl_state, _plan, _sensors, _cmd, _status, _truth),

@@ -11,7 +11,7 @@ import numpy as np
 
 from dfcoa_net.config import Scenario
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.metrics import RunArrays, compute_metrics, metric_series
+from dfcoa_net.metrics import RunArrays, compute_metrics, latency_stats, metric_series
 from dfcoa_net.run.recording import Recording
 
 
@@ -32,9 +32,16 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
                 series: dict | None = None, invalid_messages: int = 0) -> tuple[dict, dict]:
     run = run_arrays(rec)
     series = series if series is not None else metric_series(run, scenario.metrics, grid)
+    networked = rec.run_mode != "simulate"  # wall-clock figures only where there is a network
+    lat = np.asarray(rec.latency_ms, dtype=float)
+    finite = np.isfinite(lat)
     m = compute_metrics(run, scenario.metrics, grid, window=window, series=series,
                         collisions=collisions_per_tick(rec), goal_xy=tuple(scenario.goal),
                         invalid_messages=invalid_messages,
+                        deadline_misses=np.asarray(rec.deadline_misses, dtype=int),
+                        latency_ms=lat[finite] if networked else None,
+                        latency_t_s=(np.broadcast_to(np.asarray(rec.t_s)[:, None], lat.shape)
+                                     [finite] if networked else None),
                         goal_radius_m=scenario.leader.goal_radius_m, scenario=rec.scenario_name,
                         seed=rec.seed, mode=rec.run_mode)
     live = rec.alive[-1] & np.isfinite(rec.poses[-1, :, 0])
@@ -47,6 +54,8 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
     if not m["goal_reached"]:
         m["time_to_goal_s"] = None  # one meaning of "goal": the formation, not only the VL
     m["interrupted"] = rec.interrupted
+    comp = np.asarray(rec.compute_ms, dtype=float)
+    m["agent_compute_ms"] = (latency_stats(comp[np.isfinite(comp)]) if networked else None)
     m["vfh_profile"] = scenario.vfh.profile
     m["formation_shape"] = scenario.formation.shape
     # wall-clock figures stay out of metrics.json (same seed => same bytes); see timing.json

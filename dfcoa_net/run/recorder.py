@@ -61,7 +61,8 @@ class Collector:
                 for i, c in self.cmds.get(k, {}).items():
                     cmds[i - 1] = (c.v_mps, c.w_radps)
                 rec.append(k * rec.dt_s, tr.poses, tr.twists, tr.alive, self.vl[k],
-                           self.status.get(k, {}), cmds, tr.collisions)
+                           self.status.get(k, {}), cmds, tr.collisions, tr.latency_ms,
+                           tr.deadline_misses)
         return rec.finish(MODES)
 
 

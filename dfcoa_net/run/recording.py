@@ -43,6 +43,9 @@ class Recording:
     steer: list | np.ndarray = field(default_factory=list)  # (T, N)
     n_particles: list | np.ndarray = field(default_factory=list)  # (T, N)
     cmd: list | np.ndarray = field(default_factory=list)  # (T, N, 2)
+    latency_ms: list | np.ndarray = field(default_factory=list)  # (T, N) sensors->cmd, nan: none
+    deadline_misses: list | np.ndarray = field(default_factory=list)  # (T,)
+    compute_ms: list | np.ndarray = field(default_factory=list)  # (T, N) each agent's own step
     collisions: list = field(default_factory=list)  # (tick, agent index, kind)
     mode_names: tuple[str, ...] = ()
     interrupted: bool = False  # the run was stopped (Ctrl-C) before its end
@@ -57,7 +60,8 @@ class Recording:
                    np.asarray(plan.waypoints, dtype=float), stats)
 
     def append(self, t_s: float, poses, twists, alive, vl: VLState,
-               statuses: dict[int, AgentStatus], cmds, collisions) -> None:
+               statuses: dict[int, AgentStatus], cmds, collisions, latency_ms=None,
+               deadline_misses: int = 0) -> None:
         n = self.n_agents
         nan3 = np.full(3, np.nan)
         self.t_s.append(t_s)
@@ -75,6 +79,10 @@ class Recording:
         self.steer.append(np.array([s.steer_rad if s else np.nan for s in sts]))
         self.n_particles.append(np.array([s.n_particles if s else 0 for s in sts]))
         self.cmd.append(np.array(cmds, dtype=float))
+        self.latency_ms.append(np.full(n, np.nan) if latency_ms is None
+                               else np.array(latency_ms, dtype=float))
+        self.deadline_misses.append(int(deadline_misses))
+        self.compute_ms.append(np.array([s.compute_s * 1e3 if s else np.nan for s in sts]))
         tick = len(self.t_s) - 1
         self.collisions.extend((tick, int(i), str(kind)) for i, kind in collisions)
 
@@ -83,7 +91,8 @@ class Recording:
         index = {m: i for i, m in enumerate(mode_names)}
         self.mode = np.array([[index.get(m, -1) for m in row] for row in self.mode], dtype=int)
         for name in ("t_s", "poses", "twists", "alive", "vl_pose", "vl_twist", "vl_goal",
-                     "est_pose", "est_cov_diag", "err", "steer", "n_particles", "cmd"):
+                     "est_pose", "est_cov_diag", "err", "steer", "n_particles", "cmd",
+                     "latency_ms", "deadline_misses", "compute_ms"):
             setattr(self, name, np.asarray(getattr(self, name)))
         return self
 
@@ -94,7 +103,7 @@ class Recording:
     # ------------------------------------------------------------------- files
     _ARRAYS = ("goal", "offsets", "plan_waypoints", "t_s", "poses", "twists", "alive", "vl_pose",
                "vl_twist", "vl_goal", "est_pose", "est_cov_diag", "err", "mode", "steer",
-               "n_particles", "cmd")
+               "n_particles", "cmd", "latency_ms", "deadline_misses", "compute_ms")
 
     def save(self, path: str | Path) -> None:
         meta = {"scenario_name": self.scenario_name, "n_agents": self.n_agents,

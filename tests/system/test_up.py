@@ -24,7 +24,13 @@ def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=TIMEOUT_S, check=False)
 
 
+# wall-clock figures exist only where there is a network; everything else must be equal
+WALL_CLOCK = {".latency_ms", ".agent_compute_ms"}
+
+
 def _differences(a, b, path=""):
+    if path in WALL_CLOCK:
+        return
     if isinstance(a, dict) and isinstance(b, dict):
         for k in sorted(set(a) | set(b)):
             yield from _differences(a.get(k), b.get(k), f"{path}.{k}")
@@ -48,6 +54,10 @@ def test_lockstep_up_equals_simulate(scenario, tmp_path):
     assert a["mode"] == "lockstep" and b["mode"] == "simulate"
     assert list(_differences(a, b)) == [(".mode", "lockstep", "simulate")]
     assert a["goal_reached"] and a["collisions"] == 0 and a["ticks"] > 800
+    # the world timed every answer: sensors(k) published -> cmd(k) received, no misses
+    assert a["latency_ms"]["p50"] > 0 and a["latency_ms"]["max"] >= a["latency_ms"]["p99"]
+    assert a["deadline_misses"] == 0 and a["agent_compute_ms"]["p50"] > 0
+    assert b["latency_ms"] is None and b["agent_compute_ms"] is None
     # every process ran as its own OS process, each with its log
     logs = sorted(p.stem for p in (tmp_path / "up" / "logs").glob("*.log"))
     assert logs == ["agent1", "agent2", "agent3", "agent4", "leader", "recorder", "router",

@@ -60,8 +60,10 @@ def truths(draw):
     n = draw(st.integers(1, 8))
     idx = draw(st.lists(st.integers(0, n - 1), unique=True, max_size=n))
     coll = [(i, draw(st.sampled_from(["map", "robot"]))) for i in sorted(idx)]
+    lat = draw(hnp.arrays(np.float64, n, elements=st.one_of(
+        st.just(float("nan")), st.floats(0, 1e6, allow_nan=False))))
     return TruthFrame(draw(ticks), draw(nonneg), draw(poses(n)), draw(f8((n, 2))),
-                      draw(hnp.arrays(np.bool_, n)), coll)
+                      draw(hnp.arrays(np.bool_, n)), coll, lat, draw(st.integers(0, n)))
 
 
 clocks = st.builds(M.Clock, ticks, nonneg)
@@ -96,7 +98,8 @@ def example(kind: str):
         "status": AgentStatus(2, 7, np.array([1.0, 2.0, 0.5]), np.diag([0.1, 0.2, 0.3]), 0.1,
                               -0.1, "avoid", 500, np.array([[3.0, 4.0]]), 0.25, 0.002),
         "truth": TruthFrame(7, 0.8, np.zeros((3, 3)), np.zeros((3, 2)),
-                            np.array([True, True, False]), [(0, "map"), (2, "robot")]),
+                            np.array([True, True, False]), [(0, "map"), (2, "robot")],
+                            np.array([0.4, np.nan, 1.2]), 1),
     }[kind]
 
 
@@ -439,3 +442,14 @@ def test_drop_counter_counts_and_rate_limits_logging():
 def test_decode_error_carries_topic_and_reason():
     e = rejects("cmd", b"\xc1", "msgpack")
     assert "cmd" in str(e) and e.detail
+
+
+def test_truth_latency_must_be_nan_or_non_negative():
+    bad = TruthFrame(1, 0.1, np.zeros((2, 3)), np.zeros((2, 2)), np.ones(2, bool), [],
+                     np.array([-1.0, 0.5]), 0)
+    with pytest.raises(M.DecodeError, match="latency"):
+        M.decode_truth(M.encode_truth(bad))
+    worse = TruthFrame(1, 0.1, np.zeros((2, 3)), np.zeros((2, 2)), np.ones(2, bool), [],
+                       np.array([0.1, 0.5]), 3)
+    with pytest.raises(M.DecodeError, match="deadline_misses"):
+        M.decode_truth(M.encode_truth(worse))
