@@ -4,13 +4,15 @@ It subscribes to every topic of the fleet, decodes strictly (bad messages are dr
 counted), and keeps per tick the world's truth, VL(k), each agent's command and status. When
 the world's liveliness token goes away (the mission ended) or on SIGINT/SIGTERM, it assembles
 the same ``Recording`` the in-process engine builds and writes ``arrays.npz``, ``metrics.json``,
-``report.md`` and ``plots/`` (MCAP recording of every topic is the next step of this issue).
+``report.md`` and ``plots/``. Every valid message of every topic also goes, as received, into
+``run.mcap`` (flushed as it goes); ``dfcoa-net report`` can rebuild everything from it alone.
 """
 
 from __future__ import annotations
 
 import signal
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -21,12 +23,15 @@ from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys, messages
 from dfcoa_net.net.session import FleetSession
 from dfcoa_net.run.engine import fleet_setup
+from dfcoa_net.run.mcap_log import McapLog, read_messages, read_metadata
 from dfcoa_net.run.recording import Recording
 from dfcoa_net.run.rundir import write_outputs
 
 
 class Collector:
     """Per-tick store of decoded messages; ``recording()`` assembles the complete ticks."""
+
+    KINDS = ("truth", "vl_state", "cmd", "status")
 
     def __init__(self, n_agents: int):
         self.n = n_agents
@@ -76,18 +81,25 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Ne
     world_seen = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    decoders = {"truth": messages.decode_truth, "vl_state": messages.decode_vl_state,
-                "cmd": messages.decode_cmd, "status": messages.decode_status}
+    run_dir.mkdir(parents=True, exist_ok=True)
+    log = McapLog(run_dir / "run.mcap")
+    log.metadata("dfcoa.run", {"mode": run_mode, "scenario": scenario.name,
+                               "agents": n_agents, "seed": scenario.seed})
+    log_lock = threading.Lock()
 
     def on_any(key: str, payload: bytes) -> None:
-        kind = _kind_of(key, scenario, fs.fleet)
+        kind = kind_of(key, fs.fleet)
         if kind is None:
             return
         try:
-            if not col.add(kind, decoders[kind](payload, limits)):
-                drops.note(messages.DecodeError(kind, "stale", "repeated tick"))
+            msg = messages.decode(kind, payload, limits)
         except messages.DecodeError as exc:
             drops.note(exc)
+            return
+        with log_lock:  # every valid message of every topic, as received
+            log.write(key, kind, payload, time.time_ns())
+        if kind in Collector.KINDS and not col.add(kind, msg):
+            drops.note(messages.DecodeError(kind, "stale", "repeated tick"))
 
     def on_alive(role: str, _ident: str, up: bool) -> None:
         if role == "world":
@@ -106,26 +118,51 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Ne
     finally:
         print(drops.summary(), flush=True)
         fs.close()
+        with log_lock:
+            log.metadata("dfcoa.recorder", {"invalid_messages": drops.total})
+            log.close()
     rec = Recording.empty(scenario, n_agents, scenario.seed, setup.offsets, setup.plan,
                           run_mode=run_mode)
     rec = col.recording(rec)
     if rec.ticks == 0:
         print("error: nothing was recorded", flush=True)
         return 4
-    run_dir.mkdir(parents=True, exist_ok=True)
     rec.save(run_dir / "arrays.npz")
     write_outputs(rec, grid, scenario, run_dir, plots=plots, invalid_messages=drops.total)
     return 0
 
 
-def _kind_of(key: str, scenario: Scenario, fleet: str) -> str | None:
-    if key == keys.truth(fleet):
-        return "truth"
-    if key == keys.vl_state(fleet):
-        return "vl_state"
+def kind_of(key: str, fleet: str) -> str | None:
+    """The message kind a key expression of this fleet carries (None: not one of ours)."""
+    fixed = {keys.clock(fleet): "clock", keys.truth(fleet): "truth",
+             keys.vl_state(fleet): "vl_state", keys.vl_plan(fleet): "vl_plan"}
+    if key in fixed:
+        return fixed[key]
     agent = keys.parse_agent_id(key, fleet)
-    if agent is not None and key == keys.cmd(fleet, agent):
-        return "cmd"
-    if agent is not None and key == keys.status(fleet, agent):
-        return "status"
+    if agent is None:
+        return None
+    for kind, make in (("sensors", keys.sensors), ("cmd", keys.cmd), ("status", keys.status)):
+        if key == make(fleet, agent):
+            return kind
     return None
+
+
+def recording_from_mcap(path: Path, scenario: Scenario,
+                        grid: OccupancyGrid) -> tuple[Recording, int]:
+    """Rebuild the Recording from ``run.mcap`` alone; returns it and the invalid-message count
+    (the recorder's live count, stored in the file, plus anything undecodable now)."""
+    meta = read_metadata(path)
+    run_mode = meta.get("dfcoa.run", {}).get("mode", "lockstep")
+    n = scenario.formation.n_agents
+    setup = fleet_setup(scenario, grid, n, scenario.seed)
+    limits = messages.Limits(max_agents=n, max_beams=scenario.lidar.num_beams)
+    col, bad = Collector(n), 0
+    for _topic, kind, _t, payload in read_messages(path):
+        if kind in Collector.KINDS:
+            try:
+                col.add(kind, messages.decode(kind, payload, limits))
+            except messages.DecodeError:
+                bad += 1
+    rec = Recording.empty(scenario, n, scenario.seed, setup.offsets, setup.plan, run_mode)
+    live = int(meta.get("dfcoa.recorder", {}).get("invalid_messages", 0))
+    return col.recording(rec), bad + live

@@ -93,13 +93,21 @@ def simulate_to_dir(scenario: Scenario, grid: OccupancyGrid, run_dir: Path,
 
 
 def rebuild_report(run_dir: Path) -> dict:
-    """Recompute metrics, report and plots from the run's own files (scenario + recording)."""
+    """Recompute metrics, report and plots from the run's own files: ``scenario.toml`` and the
+    MCAP recording of a networked run (``run.mcap``, used alone), else ``arrays.npz``."""
+    from dfcoa_net.run.recorder import recording_from_mcap
+
     run_dir = Path(run_dir)
     scenario_path = run_dir / "scenario.toml"
-    arrays = run_dir / "arrays.npz"
-    for p in (scenario_path, arrays):
-        if not p.exists():
-            raise FileNotFoundError(f"missing {p.name}")
+    if not scenario_path.exists():
+        raise FileNotFoundError("missing scenario.toml")
     scenario, base = load_scenario(scenario_path)
     grid = grid_from_config(scenario.map, base)
-    return write_outputs(Recording.load(arrays), grid, scenario, run_dir)
+    if (run_dir / "run.mcap").exists():
+        rec, bad = recording_from_mcap(run_dir / "run.mcap", scenario, grid)
+        if rec.ticks == 0:
+            raise FileNotFoundError("run.mcap holds no complete tick")
+        return write_outputs(rec, grid, scenario, run_dir, invalid_messages=bad)
+    if not (run_dir / "arrays.npz").exists():
+        raise FileNotFoundError("missing run.mcap and arrays.npz")
+    return write_outputs(Recording.load(run_dir / "arrays.npz"), grid, scenario, run_dir)

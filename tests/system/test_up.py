@@ -69,6 +69,13 @@ def test_lockstep_up_equals_simulate(scenario, tmp_path):
         subs = line.split()[1:]
         assert subs == [f"dfcoa/eq-{scenario}/vl/state", f"dfcoa/eq-{scenario}/ugv/{i}/sensors"]
     assert (tmp_path / "up" / "plots" / "trajectories.png").exists()
+    # the report rebuilds metrics.json from the MCAP recording alone
+    (tmp_path / "up" / "metrics.json").unlink()
+    (tmp_path / "up" / "arrays.npz").unlink()
+    rep = _cli("report", str(tmp_path / "up"), cwd=tmp_path)
+    assert rep.returncode == 0, rep.stderr[-2000:]
+    again = json.loads((tmp_path / "up" / "metrics.json").read_text())
+    assert again == a
 
 
 @pytest.mark.slow
