@@ -3,8 +3,10 @@
 The only clock and the only holder of ground truth. Lockstep tick k: publish clock(k), wait for
 VL(k), publish every live UGV's sensors(k), wait until every live agent answered cmd(k) (a
 deadline counts a miss and holds that agent's last command), integrate once, publish
-truth(k) = the poses at the start of tick k, the twists applied during it, alive flags and
-collisions. Realtime: tick every dt/speed of wall time and apply the newest commands.
+truth(k) = the poses at the start of tick k, the twists applied during it, alive flags,
+collisions, and each agent's loop latency. Realtime: tick k starts at k dt/speed of wall time,
+uses the newest VL state, and its commands must arrive before the period ends (else a miss:
+the newest command is applied).
 
 Before tick 0 it waits for the liveliness tokens of the leader, the recorder and every agent, so
 nothing is missed at the start. It ends settle_s after the VL reports the goal (or at the
@@ -153,10 +155,13 @@ def _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
         for f in frames:
             sensor_pubs[f.agent_id - 1].put(messages.encode_sensors(f))
         live_ids = {f.agent_id for f in frames}
-        if lockstep:
-            wait(lambda k=k, ids=live_ids: all(
-                box.cmds.get(i) is not None and box.cmds[i].tick >= k for i in ids),
-                cmd_deadline_s)
+        # every live agent has until the deadline to answer tick k: in lockstep a generous
+        # bound (a miss means a dead or frozen agent), in realtime the end of this tick's period
+        deadline_s = (cmd_deadline_s if lockstep
+                      else t_start + (k + 1) * dt / speed - time.perf_counter())
+        wait(lambda k=k, ids=live_ids: all(
+            box.cmds.get(i) is not None and box.cmds[i].tick >= k for i in ids),
+            max(deadline_s, 0.0))
         latency_ms = np.full(n_agents, np.nan)
         misses = 0
         with box.cond:
