@@ -345,6 +345,28 @@ def up(
 
 
 @app.command()
+def status(connect: ConnectOpt, fleet: FleetOpt = "default",
+           listen_s: Annotated[float, typer.Option(min=0.1, help="Seconds to listen.")] = 1.0,
+           ) -> None:
+    """The live processes of a fleet (from their liveliness tokens) with their last tick."""
+    from rich.table import Table
+
+    from dfcoa_net.config import NetworkConfig
+    from dfcoa_net.run.status import fleet_status
+
+    try:
+        rows = fleet_status(NetworkConfig(connect=connect, fleet=fleet), listen_s)
+    except ValidationError as exc:
+        raise _fail(format_validation_error("command line", exc)) from exc
+    t = Table(title=f"fleet '{fleet}' via {', '.join(connect)}: {len(rows)} live processes")
+    for col in ("role", "id", "last tick"):
+        t.add_column(col)
+    for r in rows:
+        t.add_row(r["role"], r["id"], "-" if r["last_tick"] is None else str(r["last_tick"]))
+    console.print(t)
+
+
+@app.command()
 def router(
     listen: Annotated[list[str], typer.Option(help="Endpoint to listen on, e.g. "
                                               "tcp/127.0.0.1:7447 (repeatable).")],

@@ -48,3 +48,40 @@ def test_liveliness_token_goes_with_its_session(router):
 
 def test_router_stops_cleanly_on_sigint(router):
     assert router.stop() == 0
+
+
+def test_status_lists_live_processes_with_their_last_tick(router):
+    import numpy as np
+
+    from dfcoa_net.net import messages
+    from dfcoa_net.run.status import fleet_status
+    from dfcoa_net.state import AgentStatus
+
+    net = NetworkConfig(connect=[router.endpoint], fleet="t3")
+    with FleetSession(net) as w, FleetSession(net) as a:
+        w.declare_alive("world", "0")
+        a.declare_alive("agent", 2)
+        clock = w.publisher(keys.clock("t3"))
+        stat = a.publisher(keys.status("t3", 2))
+        stop = threading.Event()
+
+        def chatter():
+            k = 0
+            while not stop.is_set():
+                clock.put(messages.encode_clock(k, k * 0.1))
+                stat.put(messages.encode_status(AgentStatus(
+                    2, k, np.zeros(3), np.eye(3) * 0.01, 0.0, 0.0, "formation", 100,
+                    np.zeros((0, 2)), 0.0, 0.001)))
+                k += 1
+                stop.wait(0.05)
+
+        th = threading.Thread(target=chatter)
+        th.start()
+        try:
+            rows = fleet_status(net, listen_s=1.0)
+        finally:
+            stop.set()
+            th.join(timeout=10)
+    by = {(r["role"], r["id"]): r for r in rows}
+    assert set(by) == {("world", "0"), ("agent", "2")}
+    assert by[("world", "0")]["last_tick"] > 0 and by[("agent", "2")]["last_tick"] > 0
