@@ -114,3 +114,37 @@ def test_two_hosts_two_linked_routers(tmp_path):
     got = json.loads((tmp_path / "host1" / "metrics.json").read_text())
     ref = json.loads((tmp_path / "sim" / "metrics.json").read_text())
     assert list(_differences(got, ref)) == [(".mode", "lockstep", "simulate")]
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_fleet_and_keeps_a_readable_recording(tmp_path):
+    import os
+    import re
+    import signal
+    import time
+
+    run = tmp_path / "up"
+    proc = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", "up", "--agents", "4",
+                             "--out", str(run), "--fleet", "ctrlc"], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not (run / "run.mcap").exists():
+            time.sleep(0.1)
+        time.sleep(4.0)  # some ticks
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=30)
+    assert proc.returncode == 130, out[-3000:] + err[-2000:]
+    pids = [int(p) for p in re.findall(r"\(pid (\d+)\)", out)]
+    assert len(pids) == 8  # router, recorder, leader, 4 agents, world
+    for pid in pids:  # every process of the fleet is gone
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    m = json.loads((run / "metrics.json").read_text())
+    assert 0 < m["ticks"] < 1200 and m["collisions"] == 0
+    rep = _cli("report", str(run), cwd=tmp_path)  # the MCAP alone still rebuilds it
+    assert rep.returncode == 0, rep.stderr[-2000:]
