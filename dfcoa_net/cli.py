@@ -437,6 +437,21 @@ def bench_tick(
     typer.echo(run(sc, grid, sim_s))
 
 
+@bench_app.command("up")
+def bench_up(
+    scenario: Annotated[str, typer.Argument(help="Scenario.")] = "scenario1",
+    agents: Annotated[int, typer.Option(min=1, max=256)] = 4,
+    mode: ModeOpt = Mode.lockstep,
+    speed: Annotated[float, typer.Option(min=0.01, help="Realtime speed-up.")] = 1.0,
+    sim_s: Annotated[float, typer.Option(min=1.0, help="Simulated seconds to run.")] = 90.0,
+) -> None:
+    """The networked fleet against the in-process run: start-up, speed, latency, memory."""
+    from dfcoa_net.bench.up import format_up_bench, run_up_bench
+
+    sc, grid = _load(scenario, {"formation.n_agents": agents})
+    typer.echo(format_up_bench(run_up_bench(sc, grid, sim_s, mode == Mode.lockstep, speed)))
+
+
 def main() -> None:
     try:
         app()

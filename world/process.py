@@ -1,7 +1,8 @@
 """``dfcoa-net world``: the world server as its own OS process (DESIGN.md sections 1-4).
 
-The only clock and the only holder of ground truth. Lockstep tick k: publish clock(k), wait for
-VL(k), publish every live UGV's sensors(k), wait until every live agent answered cmd(k) (a
+The only clock and the only holder of ground truth. Lockstep tick k: publish clock(k), publish
+every live UGV's sensors(k) (overlapping the leader's VL(k), which the agents pair with their
+sensors themselves), wait until every live agent answered cmd(k) (a
 deadline counts a miss and holds that agent's last command), integrate once, publish
 truth(k) = the poses at the start of tick k, the twists applied during it, alive flags,
 collisions, and each agent's loop latency. Realtime: tick k starts at k dt/speed of wall time,
@@ -134,6 +135,8 @@ def _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
     goal_tick = None
     last_cmd = np.zeros((n_agents, 2))
     t_start = time.perf_counter()
+    print(f"ticking: t0 {time.time():.3f}", flush=True)  # start-up ends here (bench up reads it)
+    k = -1
     for k in range(scenario.n_ticks):
         if stop.is_set():
             break
@@ -144,17 +147,19 @@ def _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
         with box.cond:
             box.tick = k
         clock_pub.put(messages.encode_clock(k, k * dt))
+        # sensing overlaps the leader's step: agents pair sensors(k) with VL(k) themselves,
+        # and the world needs VL(k) only for its goal flag, so the results are the same
+        frames = world.sense()
+        sent_at = time.perf_counter()
+        for f in frames:
+            sensor_pubs[f.agent_id - 1].put(messages.encode_sensors(f))
+        live_ids = {f.agent_id for f in frames}
         if lockstep and not wait(lambda k=k: k in box.vl, cmd_deadline_s):
             print(f"warning: no VL state for tick {k}", flush=True)
         with box.cond:
             vl = box.vl.get(k) if lockstep else (box.vl[max(box.vl)] if box.vl else None)
             for t in [t for t in box.vl if t < k - 64]:
                 del box.vl[t]
-        frames = world.sense()
-        sent_at = time.perf_counter()
-        for f in frames:
-            sensor_pubs[f.agent_id - 1].put(messages.encode_sensors(f))
-        live_ids = {f.agent_id for f in frames}
         # every live agent has until the deadline to answer tick k: in lockstep a generous
         # bound (a miss means a dead or frozen agent), in realtime the end of this tick's period
         deadline_s = (cmd_deadline_s if lockstep
@@ -183,4 +188,8 @@ def _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
             goal_tick = k
         if goal_tick is not None and k - goal_tick >= settle_ticks:
             break
+    wall = time.perf_counter() - t_start
+    ticks = k + 1
+    print(f"finished: {ticks} ticks in {wall:.3f} s = {ticks * dt / max(wall, 1e-9):.2f}x "
+          "real time", flush=True)
     return 0

@@ -31,6 +31,15 @@ class Proc:
     popen: subprocess.Popen
     log: Path
     expected_exit: bool = False  # the world ends by itself; the others are stopped
+    max_rss_kb: int = 0  # the largest resident set seen while the mission ran
+
+    def sample_rss(self) -> None:
+        try:
+            for line in Path(f"/proc/{self.popen.pid}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    self.max_rss_kb = max(self.max_rss_kb, int(line.split()[1]))
+        except (OSError, ValueError, IndexError):
+            pass  # gone, or not Linux: RSS is a report, not a requirement
 
     def tail(self, lines: int = 15) -> str:
         try:
@@ -159,6 +168,7 @@ def run_up(scenario_file: Path, n_agents: int, run_dir: Path, lockstep: bool, sp
             f"{p.name} (pid {p.popen.pid})" for p in fleet.procs))
         workers = [p for p in fleet.procs if p.name != "router"]
         end = time.monotonic() + mission_timeout_s
+        next_rss = 0.0
         # the mission ends when the world does (or, on a host without it, when every process
         # here has left after the world went away)
         while time.monotonic() < end:
@@ -171,6 +181,10 @@ def run_up(scenario_file: Path, n_agents: int, run_dir: Path, lockstep: bool, sp
                 break
             if world is None and all(p.popen.poll() is not None for p in workers):
                 return 0, fleet
+            if time.monotonic() >= next_rss:
+                for p in fleet.procs:
+                    p.sample_rss()
+                next_rss = time.monotonic() + 1.0
             time.sleep(0.1)
         else:
             echo(f"error: the mission did not end within {mission_timeout_s:.0f} s")

@@ -1,0 +1,78 @@
+"""Benchmark: the networked fleet (``dfcoa-net up``) against the in-process reference run.
+
+For a given mode and fleet size it runs a real ``up`` (router, world, leader, recorder, N agent
+processes) on a scenario shortened to ``sim_s`` seconds, and reports: start-up time (supervisor
+start to the world's first tick), the run's speed against real time, loop latency
+percentiles and deadline misses (from the run's metrics.json), and the peak resident memory of
+each process. The baseline side by side is ``simulate`` of the same scenario in this process.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+from dfcoa_net.config import Scenario
+from dfcoa_net.maps import OccupancyGrid
+
+
+def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, lockstep: bool,
+                 speed: float = 1.0) -> dict:
+    from dfcoa_net.run.engine import run_simulation
+    from dfcoa_net.run.rundir import scenario_toml, write_atomic
+    from dfcoa_net.run.supervisor import run_up
+
+    sc = scenario.with_overrides(duration_s=sim_s, settle_s=0.0)
+    t0 = time.perf_counter()
+    rec = run_simulation(sc, grid)
+    sim_wall = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory(prefix="dfcoa-bench-") as tmp:
+        run_dir = Path(tmp) / "run"
+        run_dir.mkdir()
+        write_atomic(run_dir / "scenario.toml", scenario_toml(sc))
+        t_start = time.time()
+        rc, fleet = run_up(run_dir / "scenario.toml", sc.formation.n_agents, run_dir, lockstep,
+                           speed, f"bench{int(t_start) % 100000}", echo=lambda _m: None)
+        if rc != 0:
+            raise RuntimeError(f"up failed ({rc}); logs in {run_dir}")
+        world_log = (run_dir / "logs" / "world.log").read_text().splitlines()
+        t0_line = next(ln for ln in world_log if ln.startswith("ticking:"))
+        done = next(ln for ln in world_log if ln.startswith("finished:")).split()
+        metrics = json.loads((run_dir / "metrics.json").read_text())
+        rss = {p.name: p.max_rss_kb / 1024 for p in fleet.procs}
+    return {"agents": sc.formation.n_agents, "mode": "lockstep" if lockstep else "realtime",
+            "speed": speed, "ticks": int(done[1]), "up_wall_s": float(done[4]),
+            "startup_s": float(t0_line.split()[2]) - t_start, "sim_ticks": rec.ticks,
+            "simulate_wall_s": sim_wall, "latency_ms": metrics["latency_ms"],
+            "deadline_misses": metrics["deadline_misses"],
+            "compute_ms": metrics["agent_compute_ms"], "rss_mb": rss}
+
+
+def format_up_bench(r: dict) -> str:
+    sim_s = r["ticks"] * 0.1
+    lat = r["latency_ms"] or {}
+    comp = r["compute_ms"] or {}
+    agents_rss = [v for k, v in r["rss_mb"].items() if k.startswith("agent")]
+    others = ", ".join(f"{k} {v:.0f}" for k, v in r["rss_mb"].items() if not k.startswith("agent"))
+    lines = [
+        f"dfcoa-net up, {r['agents']} agents, {r['mode']}"
+        + (f" at {r['speed']}x" if r["mode"] == "realtime" else "")
+        + f", {r['ticks']} ticks ({sim_s:.0f} s of sim)", "",
+        "| figure | value |", "|---|---:|",
+        f"| start-up (supervisor start -> tick 0) | {r['startup_s']:.2f} s |",
+        f"| run after start-up | {r['up_wall_s']:.2f} s = {sim_s / r['up_wall_s']:.1f}x real "
+        "time |",
+        f"| baseline: simulate in one process | {r['simulate_wall_s']:.2f} s = "
+        f"{r['sim_ticks'] * 0.1 / r['simulate_wall_s']:.1f}x real time |",
+        f"| up / simulate wall time | {r['up_wall_s'] / r['simulate_wall_s']:.2f} |",
+        "| loop latency p50 / p90 / p99 / max | " + " / ".join(
+            f"{lat.get(q, float('nan')):.2f}" for q in ("p50", "p90", "p99", "max")) + " ms |",
+        f"| deadline misses | {r['deadline_misses']} |",
+        "| agent compute p50 / p99 | " + " / ".join(
+            f"{comp.get(q, float('nan')):.2f}" for q in ("p50", "p99")) + " ms |",
+        f"| RSS per agent (max) | {max(agents_rss):.0f} MB |" if agents_rss else "",
+        f"| RSS of the others | {others} (MB) |",
+    ]
+    return "\n".join(ln for ln in lines if ln)
