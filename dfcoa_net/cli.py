@@ -447,9 +447,15 @@ def bench_up(
 ) -> None:
     """The networked fleet against the in-process run: start-up, speed, latency, memory."""
     from dfcoa_net.bench.up import format_up_bench, run_up_bench
+    from dfcoa_net.leader import PlanningError
+    from dfcoa_net.run.engine import StartPoseError
 
     sc, grid = _load(scenario, {"formation.n_agents": agents})
-    typer.echo(format_up_bench(run_up_bench(sc, grid, sim_s, mode == Mode.lockstep, speed)))
+    try:
+        result = run_up_bench(sc, grid, sim_s, mode == Mode.lockstep, speed)
+    except (StartPoseError, PlanningError, RuntimeError) as exc:
+        raise _fail(str(exc)) from exc
+    typer.echo(format_up_bench(result))
 
 
 def main() -> None:
