@@ -11,14 +11,13 @@ processes and may arrive in either order). Realtime: the newest VL state is used
 from __future__ import annotations
 
 import queue
-import signal
 import threading
 
 from dfcoa_net.config import NetworkConfig, Scenario
 from dfcoa_net.localization import LikelihoodField
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys, messages
-from dfcoa_net.net.session import FleetSession
+from dfcoa_net.net.session import FleetSession, decoding, stop_on_signals
 from dfcoa_net.run.engine import fleet_setup, make_agent
 
 
@@ -78,16 +77,9 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
     work: queue.Queue = queue.Queue()
     pairing = Pairing(lockstep)
     lock = threading.Lock()
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
 
-    def on_vl(_key: str, payload: bytes) -> None:
-        try:
-            vl = messages.decode_vl_state(payload, limits)
-        except messages.DecodeError as exc:
-            drops.note(exc)
-            return
+    def on_vl(_key: str, vl) -> None:
         with lock:
             ready = pairing.add_vl(vl)
         if ready is None:
@@ -95,12 +87,7 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
         for item in ready or ():
             work.put(item)
 
-    def on_sensors(_key: str, payload: bytes) -> None:
-        try:
-            frame = messages.decode_sensors(payload, limits)
-        except messages.DecodeError as exc:
-            drops.note(exc)
-            return
+    def on_sensors(_key: str, frame) -> None:
         if frame.agent_id != agent_id:
             drops.note(messages.DecodeError("sensors", "agent", "another agent's frame"))
             return
@@ -111,23 +98,14 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
         for item in ready or ():
             work.put(item)
 
-    world_seen = threading.Event()
-
-    def on_alive(role: str, _ident: str, up: bool) -> None:
-        # the mission ends with the world: leave cleanly once it has come and gone
-        if role == "world":
-            if up:
-                world_seen.set()
-            elif world_seen.is_set():
-                stop.set()
-
     fs = FleetSession(net)
     try:
         cmd_pub = fs.publisher(keys.cmd(fs.fleet, agent_id))
         status_pub = fs.publisher(keys.status(fs.fleet, agent_id), reliable_block=lockstep)
-        fs.subscribe(keys.vl_state(fs.fleet), on_vl)
-        fs.subscribe(keys.sensors(fs.fleet, agent_id), on_sensors)
-        fs.watch_alive(on_alive)
+        fs.subscribe(keys.vl_state(fs.fleet), decoding("vl_state", limits, drops, on_vl))
+        fs.subscribe(keys.sensors(fs.fleet, agent_id),
+                     decoding("sensors", limits, drops, on_sensors))
+        fs.leave_with_world(stop)
         fs.declare_alive("agent", agent_id)  # after the subscriptions: ready means ready
         # the decentralisation invariant, stated where a test (and a user) can read it
         print(f"subscriptions: {' '.join(fs.subscriptions)}", flush=True)

@@ -16,7 +16,6 @@ duration cap) and exits 0.
 
 from __future__ import annotations
 
-import signal
 import threading
 import time
 
@@ -25,7 +24,7 @@ import numpy as np
 from dfcoa_net.config import NetworkConfig, Scenario
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys, messages
-from dfcoa_net.net.session import FleetSession
+from dfcoa_net.net.session import FleetSession, decoding, stop_on_signals
 from dfcoa_net.run.engine import fleet_setup, make_world
 from dfcoa_net.state import TruthFrame
 
@@ -51,16 +50,9 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netwo
     limits = messages.Limits(max_agents=n_agents, max_beams=scenario.lidar.num_beams)
     drops = messages.DropCounter()
     box = _Inbox(n_agents)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
 
-    def on_vl(_key: str, payload: bytes) -> None:
-        try:
-            vl = messages.decode_vl_state(payload, limits)
-        except messages.DecodeError as exc:
-            drops.note(exc)
-            return
+    def on_vl(_key: str, vl) -> None:
         with box.cond:
             if vl.tick in box.vl or (lockstep and vl.tick < box.tick):
                 drops.note(messages.DecodeError("vl_state", "stale", "old or repeated tick"))
@@ -68,12 +60,7 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netwo
             box.vl[vl.tick] = vl
             box.cond.notify_all()
 
-    def on_cmd(key: str, payload: bytes) -> None:
-        try:
-            cmd = messages.decode_cmd(payload, limits)
-        except messages.DecodeError as exc:
-            drops.note(exc)
-            return
+    def on_cmd(key: str, cmd) -> None:
         if keys.parse_agent_id(key, fs.fleet) != cmd.agent_id:
             drops.note(messages.DecodeError("cmd", "agent", "id does not match the key"))
             return
@@ -110,8 +97,8 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netwo
         truth_pub = fs.publisher(keys.truth(fs.fleet))
         sensor_pubs = [fs.publisher(keys.sensors(fs.fleet, i + 1), reliable_block=lockstep)
                        for i in range(n_agents)]
-        fs.subscribe(keys.vl_state(fs.fleet), on_vl)
-        fs.subscribe(keys.all_cmds(fs.fleet), on_cmd)
+        fs.subscribe(keys.vl_state(fs.fleet), decoding("vl_state", limits, drops, on_vl))
+        fs.subscribe(keys.all_cmds(fs.fleet), decoding("cmd", limits, drops, on_cmd))
         fs.watch_alive(on_alive)
         fs.declare_alive("world", "0")
         needed = {("leader", "primary")} | {("agent", str(i + 1)) for i in range(n_agents)}

@@ -10,13 +10,14 @@ timeout (zenoh-python can otherwise hang at interpreter exit).
 from __future__ import annotations
 
 import json
+import signal
 import threading
 from collections.abc import Callable
 
 import zenoh
 
 from dfcoa_net.config import NetworkConfig
-from dfcoa_net.net import keys
+from dfcoa_net.net import keys, messages
 
 
 def zenoh_config(net: NetworkConfig, mode: str = "client") -> zenoh.Config:
@@ -35,6 +36,30 @@ def zenoh_config(net: NetworkConfig, mode: str = "client") -> zenoh.Config:
         # a router must not try to reach peers it was not told about
         cfg.insert_json5("scouting/gossip/enabled", "false")
     return cfg
+
+
+def stop_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM: every process shell's main loop waits on it."""
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def decoding(kind: str, limits: messages.Limits, drops: messages.DropCounter,
+             handler: Callable[[str, object], None]) -> Callable[[str, bytes], None]:
+    """A subscription callback that decodes ``kind`` strictly and hands on only valid messages
+    (``handler(key, message)``); a bad one is counted and logged by ``drops``, never raised."""
+
+    def on_payload(key: str, payload: bytes) -> None:
+        try:
+            msg = messages.decode(kind, payload, limits)
+        except messages.DecodeError as exc:
+            drops.note(exc)
+            return
+        handler(key, msg)
+
+    return on_payload
 
 
 class FleetSession:
@@ -90,6 +115,19 @@ class FleetSession:
                                                            history=history)
         self._entities.append(sub)
         return sub
+
+    def leave_with_world(self, stop: threading.Event) -> None:
+        """Set ``stop`` once the world's token has come and gone: the mission is over."""
+        seen = threading.Event()
+
+        def on_alive(role: str, _ident: str, up: bool) -> None:
+            if role == "world":
+                if up:
+                    seen.set()
+                elif seen.is_set():
+                    stop.set()
+
+        self.watch_alive(on_alive)
 
     def close(self) -> bool:
         """Undeclare everything and close the session; False when zenoh did not finish in

@@ -8,14 +8,12 @@ VL(k) (reliable, blocking in lockstep); it publishes its plan on start and then 
 from __future__ import annotations
 
 import queue
-import signal
-import threading
 
 from dfcoa_net.config import NetworkConfig, Scenario
 from dfcoa_net.leader import VirtualLeader
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys, messages
-from dfcoa_net.net.session import FleetSession
+from dfcoa_net.net.session import FleetSession, decoding, stop_on_signals
 from dfcoa_net.run.engine import fleet_setup
 
 
@@ -26,32 +24,15 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netw
     limits = messages.Limits(max_agents=n_agents, max_beams=scenario.lidar.num_beams)
     drops = messages.DropCounter()
     ticks: queue.Queue = queue.Queue()
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-
-    def on_clock(_key: str, payload: bytes) -> None:
-        try:
-            ticks.put(messages.decode_clock(payload, limits))
-        except messages.DecodeError as exc:
-            drops.note(exc)
-
-    world_seen = threading.Event()
-
-    def on_alive(role: str, _ident: str, up: bool) -> None:
-        # the mission ends with the world: leave cleanly once it has come and gone
-        if role == "world":
-            if up:
-                world_seen.set()
-            elif world_seen.is_set():
-                stop.set()
+    stop = stop_on_signals()
 
     fs = FleetSession(net)
     try:
         state_pub = fs.publisher(keys.vl_state(fs.fleet), reliable_block=lockstep)
         plan_pub = fs.publisher(keys.vl_plan(fs.fleet))
-        fs.subscribe(keys.clock(fs.fleet), on_clock)
-        fs.watch_alive(on_alive)
+        fs.subscribe(keys.clock(fs.fleet), decoding("clock", limits, drops,
+                                                    lambda _k, clock: ticks.put(clock)))
+        fs.leave_with_world(stop)
         fs.declare_alive("leader", "primary")
         plan_msg = messages.encode_vl_plan(setup.plan.waypoints, setup.plan.stats.expanded,
                                            setup.plan.length_m, setup.plan.stats.seconds)

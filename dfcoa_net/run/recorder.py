@@ -10,7 +10,6 @@ the same ``Recording`` the in-process engine builds and writes ``arrays.npz``, `
 
 from __future__ import annotations
 
-import signal
 import threading
 import time
 from pathlib import Path
@@ -21,7 +20,7 @@ from dfcoa_net.agent import MODES
 from dfcoa_net.config import NetworkConfig, Scenario
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys, messages
-from dfcoa_net.net.session import FleetSession
+from dfcoa_net.net.session import FleetSession, stop_on_signals
 from dfcoa_net.run.engine import fleet_setup
 from dfcoa_net.run.mcap_log import McapLog, read_messages, read_metadata
 from dfcoa_net.run.recording import Recording
@@ -77,10 +76,7 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Ne
     limits = messages.Limits(max_agents=n_agents, max_beams=scenario.lidar.num_beams)
     drops = messages.DropCounter()
     col = Collector(n_agents)
-    stop = threading.Event()
-    world_seen = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     run_dir.mkdir(parents=True, exist_ok=True)
     log = McapLog(run_dir / "run.mcap")
     log.metadata("dfcoa.run", {"mode": run_mode, "scenario": scenario.name,
@@ -101,17 +97,10 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Ne
         if kind in Collector.KINDS and not col.add(kind, msg):
             drops.note(messages.DecodeError(kind, "stale", "repeated tick"))
 
-    def on_alive(role: str, _ident: str, up: bool) -> None:
-        if role == "world":
-            if up:
-                world_seen.set()
-            elif world_seen.is_set():
-                stop.set()  # the world finished (or died): the mission is over
-
     fs = FleetSession(net)
     try:
         fs.subscribe(keys.everything(fs.fleet), on_any)
-        fs.watch_alive(on_alive)
+        fs.leave_with_world(stop)  # the world finished (or died): the mission is over
         fs.declare_alive("recorder", "0")
         while not stop.wait(0.2):
             pass
