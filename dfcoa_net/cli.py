@@ -217,16 +217,21 @@ AgentsOpt = Annotated[int | None, typer.Option(min=1, max=256, help="Number of U
 ModeOpt = Annotated[Mode, typer.Option(help="lockstep (deterministic) or realtime.")]
 
 
+def _fleet_overrides(agents: int | None, seed: int | None) -> dict:
+    """The command-line options every fleet command shares, as scenario overrides."""
+    out: dict = {}
+    if agents is not None:
+        out["formation.n_agents"] = agents
+    if seed is not None:
+        out["seed"] = seed
+    return out
+
+
 def _role_setup(scenario: str, agents: int | None, connect: list[str], fleet: str,
                 seed: int | None = None):
     from dfcoa_net.config import NetworkConfig
 
-    overrides: dict = {}
-    if agents is not None:
-        overrides["formation.n_agents"] = agents
-    if seed is not None:
-        overrides["seed"] = seed
-    sc, grid = _load(scenario, overrides)
+    sc, grid = _load(scenario, _fleet_overrides(agents, seed))
     try:
         net = NetworkConfig(connect=connect, fleet=fleet)
     except ValidationError as exc:
@@ -313,12 +318,7 @@ def up(
     from dfcoa_net.run.rundir import default_run_dir, scenario_toml, write_atomic
     from dfcoa_net.run.supervisor import run_up
 
-    overrides: dict = {}
-    if agents is not None:
-        overrides["formation.n_agents"] = agents
-    if seed is not None:
-        overrides["seed"] = seed
-    sc, grid = _load(scenario, overrides)
+    sc, grid = _load(scenario, _fleet_overrides(agents, seed))
     try:
         fleet_setup(sc, grid, sc.formation.n_agents, sc.seed)  # refuse a bad start now
     except (StartPoseError, PlanningError) as exc:

@@ -86,43 +86,34 @@ class McapLog:
             self._fh.close()
 
 
-def read_metadata(path: Path) -> dict[str, dict[str, str]]:
-    """Every metadata record by name (a later record of the same name wins)."""
-    out: dict[str, dict[str, str]] = {}
+def _records(path: Path) -> Iterator[object]:
+    """Every record in file order, read as a stream (no summary needed): a killed recorder's
+    file has no footer and may end mid-record; everything before the cut is still there."""
     with open(path, "rb") as fh:
         records = StreamReader(fh, record_size_limit=64 << 20).records
         while True:
             try:
-                rec = next(records)
+                yield next(records)
             except StopIteration:
-                return out
+                return
             except Exception:  # noqa: BLE001 - the file ends mid-record
-                return out
-            if isinstance(rec, Metadata):
-                out[rec.name] = dict(rec.metadata)
+                return
+
+
+def read_metadata(path: Path) -> dict[str, dict[str, str]]:
+    """Every metadata record by name (a later record of the same name wins)."""
+    return {rec.name: dict(rec.metadata) for rec in _records(path) if isinstance(rec, Metadata)}
 
 
 def read_messages(path: Path) -> Iterator[tuple[str, str, int, bytes]]:
-    """(topic, kind, log_time_ns, payload) in file order; a truncated tail ends the iteration.
-
-    Read as a stream (record by record, no summary needed): a killed recorder's file has no
-    footer, and everything before the cut is still there.
-    """
+    """(topic, kind, log_time_ns, payload) in file order; a truncated tail ends the iteration."""
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, int]] = {}
-    with open(path, "rb") as fh:
-        records = StreamReader(fh, record_size_limit=64 << 20).records
-        while True:
-            try:
-                rec = next(records)
-            except StopIteration:
-                return
-            except Exception:  # noqa: BLE001 - the file ends mid-record
-                return
-            if isinstance(rec, Schema):
-                schemas[rec.id] = rec.name.removeprefix("dfcoa.")
-            elif isinstance(rec, Channel):
-                channels[rec.id] = (rec.topic, rec.schema_id)
-            elif isinstance(rec, Message) and rec.channel_id in channels:
-                topic, schema_id = channels[rec.channel_id]
-                yield topic, schemas.get(schema_id, ""), rec.log_time, rec.data
+    for rec in _records(path):
+        if isinstance(rec, Schema):
+            schemas[rec.id] = rec.name.removeprefix("dfcoa.")
+        elif isinstance(rec, Channel):
+            channels[rec.id] = (rec.topic, rec.schema_id)
+        elif isinstance(rec, Message) and rec.channel_id in channels:
+            topic, schema_id = channels[rec.channel_id]
+            yield topic, schemas.get(schema_id, ""), rec.log_time, rec.data
