@@ -148,3 +148,29 @@ def test_ctrl_c_stops_the_fleet_and_keeps_a_readable_recording(tmp_path):
     assert 0 < m["ticks"] < 1200 and m["collisions"] == 0
     rep = _cli("report", str(run), cwd=tmp_path)  # the MCAP alone still rebuilds it
     assert rep.returncode == 0, rep.stderr[-2000:]
+
+
+@pytest.mark.slow
+def test_realtime_mode_keeps_pace_and_times_every_tick(tmp_path):
+    # 4x real time on a 40 s stretch of scenario 2: the world paces itself, applies the newest
+    # commands, and counts an answer that misses its period
+    scen = tmp_path / "short.toml"
+    from dfcoa_net.config import load_scenario, resolve_scenario
+    from dfcoa_net.run.rundir import scenario_toml
+
+    sc, _ = load_scenario(resolve_scenario("scenario2"))
+    scen.write_text(scenario_toml(sc.with_overrides(duration_s=40.0)))
+    up = _cli("up", "--agents", "4", "--scenario", str(scen), "--mode", "realtime",
+              "--speed", "4", "--out", str(tmp_path / "rt"), "--fleet", "rt", cwd=tmp_path)
+    assert up.returncode == 0, up.stdout[-3000:] + up.stderr[-2000:]
+    m = json.loads((tmp_path / "rt" / "metrics.json").read_text())
+    assert m["mode"] == "realtime" and m["ticks"] == 400 and m["collisions"] == 0
+    assert m["latency_ms"]["p50"] > 0 and m["deadline_misses"] < 0.05 * 4 * 400
+    assert m["fce_rms_m"] < 0.3  # the formation holds in realtime too
+    # paced: the recorder's receive times of the clock ticks are dt / speed = 25 ms apart
+    from dfcoa_net.run.mcap_log import read_messages
+
+    stamps = [t for _topic, kind, t, _p in read_messages(tmp_path / "rt" / "run.mcap")
+              if kind == "clock"]
+    period_ms = (stamps[-1] - stamps[0]) / (len(stamps) - 1) / 1e6
+    assert len(stamps) == 400 and 20.0 < period_ms < 35.0
