@@ -270,9 +270,10 @@ class MclConfig(Strict):
 
 
 class TimeoutConfig(Strict):
-    """Staleness limits. ``vl_timeout_s`` is applied by every agent (``no_leader``); the
-    command and sensor timeouts act where messages can go missing, i.e. in the networked
-    world and agent processes."""
+    """Staleness limits. ``vl_timeout_s`` is applied by every agent (``no_leader``).
+    ``cmd_timeout_s`` (world: brake a UGV that stopped commanding) and ``sensor_timeout_s``
+    (agent: stop when its sensors stop) are the fault defences of DESIGN.md section 6; they
+    are validated now and acted on by the fault-injection work (issue 4)."""
 
     cmd_timeout_s: PosFloat = 0.5
     vl_timeout_s: PosFloat = 0.5
@@ -318,6 +319,9 @@ class NetworkConfig(Strict):
     lease_s: Annotated[float, Field(ge=0.2, le=60)] = 1.0
     keep_alive: Annotated[int, Field(ge=1, le=16)] = 4  # keep-alives per lease
     close_timeout_s: PosFloat = 5.0  # zenoh can hang at close: never wait longer
+    startup_timeout_s: PosFloat = 60.0  # the world waits this long for every token
+    lockstep_deadline_s: PosFloat = 5.0  # lockstep: an answer later than this is a miss
+    plan_every_ticks: Annotated[int, Field(ge=1)] = 50  # the leader re-sends its plan
 
 
 # --------------------------------------------------------------------------- scenario

@@ -10,6 +10,8 @@ import subprocess
 import sys
 import time
 
+from dfcoa_net.run.supervisor import stop_process
+
 
 def free_port() -> int:
     with socket.socket() as s:
@@ -31,14 +33,30 @@ class RouterProc:
             raise RuntimeError(f"router did not start: {line!r} {self.proc.stderr.read()}")
 
     def stop(self, timeout_s: float = 20.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=timeout_s)
-        return self.proc.returncode
+        return stop_process(self.proc, timeout_s)
+
+
+def run_cli(*args: str, cwd, timeout_s: float = 900) -> subprocess.CompletedProcess:
+    """``dfcoa-net ARGS`` as a user runs it, with a timeout."""
+    return subprocess.run([sys.executable, "-m", "dfcoa_net.cli", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout_s, check=False)
+
+
+def ctrl_c_when(proc: subprocess.Popen, ready, settle_s: float,
+                timeout_s: float = 180) -> tuple[str, str]:
+    """Wait until the path ``ready`` exists, let it run ``settle_s``, send SIGINT to the
+    process by its pid, and collect its output; it is killed if it outlives ``timeout_s``."""
+    try:
+        deadline = time.monotonic() + 120
+        while not ready.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(settle_s)
+        proc.send_signal(signal.SIGINT)
+        return proc.communicate(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=30)
 
 
 def wait_for(pred, timeout_s: float = 15.0, step_s: float = 0.02) -> bool:

@@ -43,8 +43,7 @@ class _Inbox:
 
 
 def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: NetworkConfig,
-              lockstep: bool = True, speed: float = 1.0, startup_timeout_s: float = 60.0,
-              cmd_deadline_s: float = 5.0, need_recorder: bool = True) -> int:
+              lockstep: bool = True, speed: float = 1.0, need_recorder: bool = True) -> int:
     setup = fleet_setup(scenario, grid, n_agents, scenario.seed)
     world = make_world(setup)
     limits = messages.Limits(max_agents=n_agents, max_beams=scenario.lidar.num_beams)
@@ -104,11 +103,12 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netwo
         needed = {("leader", "primary")} | {("agent", str(i + 1)) for i in range(n_agents)}
         if need_recorder:
             needed.add(("recorder", "0"))
-        if not wait(lambda: needed <= box.alive, startup_timeout_s):
+        if not wait(lambda: needed <= box.alive, net.startup_timeout_s):
             missing = ", ".join(f"{r} {i}" for r, i in sorted(needed - box.alive))
-            print(f"error: not alive after {startup_timeout_s:.0f} s: {missing}", flush=True)
+            print(f"error: not alive after {net.startup_timeout_s:.0f} s: {missing}",
+                  flush=True)
             return 3
-        return _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
+        return _loop(scenario, world, n_agents, lockstep, speed, net.lockstep_deadline_s, box, wait,
                      stop, clock_pub, truth_pub, sensor_pubs)
     finally:
         print(drops.summary(), flush=True)

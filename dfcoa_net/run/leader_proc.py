@@ -2,7 +2,7 @@
 
 A thin shell around ``VirtualLeader``: on every world clock tick k it steps once and publishes
 VL(k) (reliable, blocking in lockstep); it publishes its plan on start and then every
-``plan_every_ticks`` for late joiners (the recorder, a restarted agent).
+``NetworkConfig.plan_every_ticks`` for late joiners (the recorder, a restarted agent).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from dfcoa_net.run.engine import fleet_setup
 
 
 def run_leader(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: NetworkConfig,
-               lockstep: bool = True, plan_every_ticks: int = 50) -> int:
+               lockstep: bool = True) -> int:
     setup = fleet_setup(scenario, grid, n_agents, scenario.seed)
     vl = VirtualLeader(scenario, setup.plan)
     limits = messages.Limits(max_agents=n_agents, max_beams=scenario.lidar.num_beams)
@@ -50,7 +50,7 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netw
                 state = vl.step(next_tick)
                 next_tick += 1
             state_pub.put(messages.encode_vl_state(state))
-            if clock.tick % plan_every_ticks == 0:
+            if clock.tick % net.plan_every_ticks == 0:
                 plan_pub.put(plan_msg)
     finally:
         print(drops.summary(), flush=True)

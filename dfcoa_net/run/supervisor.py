@@ -25,6 +25,18 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def stop_process(popen: subprocess.Popen, timeout_s: float = 20.0) -> int | None:
+    """Stop one child by its own pid: SIGINT (it closes cleanly), SIGKILL after ``timeout_s``."""
+    if popen.poll() is None:
+        popen.send_signal(signal.SIGINT)
+        try:
+            popen.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            popen.kill()
+            popen.wait(timeout=timeout_s)
+    return popen.returncode
+
+
 @dataclass
 class Proc:
     name: str
@@ -65,14 +77,7 @@ class Fleet:
         return p
 
     def stop(self, p: Proc, timeout_s: float = 20.0) -> int | None:
-        if p.popen.poll() is None:
-            p.popen.send_signal(signal.SIGINT)
-            try:
-                p.popen.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                p.popen.kill()
-                p.popen.wait(timeout=timeout_s)
-        return p.popen.returncode
+        return stop_process(p.popen, timeout_s)
 
     def stop_all(self, timeout_s: float = 20.0) -> None:
         for p in reversed(self.procs):

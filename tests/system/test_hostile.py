@@ -11,7 +11,7 @@ import time
 import msgpack
 import numpy as np
 import pytest
-from netutil import RouterProc, free_port, wait_for
+from netutil import RouterProc, free_port, run_cli, wait_for
 
 from dfcoa_net.config import NetworkConfig
 from dfcoa_net.net import keys, messages
@@ -101,9 +101,8 @@ def test_garbage_on_every_topic_changes_nothing(tmp_path):
         router.stop()
     assert up.returncode == 0, out[-3000:] + err[-2000:]
     assert sent > 1000
-    ref = subprocess.run([sys.executable, "-m", "dfcoa_net.cli", "simulate", "scenario1",
-                          "--out", str(tmp_path / "sim"), "--no-plots"], cwd=tmp_path,
-                         capture_output=True, text=True, timeout=900, check=False)
+    ref = run_cli("simulate", "scenario1", "--out", str(tmp_path / "sim"), "--no-plots",
+                  cwd=tmp_path)
     assert ref.returncode == 0
     got = json.loads((tmp_path / "up" / "metrics.json").read_text())
     want = json.loads((tmp_path / "sim" / "metrics.json").read_text())

@@ -7,23 +7,15 @@ larger fleets in other shapes. Each subprocess has a timeout; nothing outlives i
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 import tomli_w
+from netutil import ctrl_c_when, run_cli
 
 from dfcoa_net.config import load_scenario
-
-TIMEOUT_S = 600
-
-
-def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "dfcoa_net.cli", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=TIMEOUT_S, check=False)
 
 
 def _short_scenario(configs_dir: Path, tmp_path: Path, seconds: float) -> Path:
@@ -38,7 +30,7 @@ def test_same_seed_same_metrics_and_report_rebuild(configs_dir, tmp_path):
     scen = _short_scenario(configs_dir, tmp_path, 12.0)
     outs = []
     for name in ("a", "b"):
-        res = _cli("simulate", str(scen), "--seed", "7", "--out", str(tmp_path / name),
+        res = run_cli("simulate", str(scen), "--seed", "7", "--out", str(tmp_path / name),
                    "--no-plots", cwd=tmp_path)
         assert res.returncode == 0, res.stderr[-2000:]
         outs.append((tmp_path / name / "metrics.json").read_bytes())
@@ -46,13 +38,13 @@ def test_same_seed_same_metrics_and_report_rebuild(configs_dir, tmp_path):
     m = json.loads(outs[0])
     assert m["seed"] == 7 and m["ticks"] == 120 and m["agents"] == 4
     # a different seed changes the noise, hence the figures
-    res = _cli("simulate", str(scen), "--seed", "8", "--out", str(tmp_path / "c"), "--no-plots",
+    res = run_cli("simulate", str(scen), "--seed", "8", "--out", str(tmp_path / "c"), "--no-plots",
                cwd=tmp_path)
     assert res.returncode == 0
     assert (tmp_path / "c" / "metrics.json").read_bytes() != outs[0]
     # the report rebuilds metrics.json from the run directory's own files alone
     (tmp_path / "a" / "metrics.json").unlink()
-    res = _cli("report", str(tmp_path / "a"), cwd=tmp_path)
+    res = run_cli("report", str(tmp_path / "a"), cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     assert (tmp_path / "a" / "metrics.json").read_bytes() == outs[0]
     assert (tmp_path / "a" / "plots" / "trajectories.png").stat().st_size > 10_000
@@ -64,17 +56,7 @@ def test_ctrl_c_keeps_what_ran(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", "simulate", "scenario1",
                              "--out", str(run), "--no-plots"], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 120
-        while not (run / "scenario.toml").exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        time.sleep(3.0)  # a few seconds of simulation
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=30)
+    _, err = ctrl_c_when(proc, run / "scenario.toml", 3.0)  # a few seconds of simulation
     assert proc.returncode == 130, err[-2000:]
     m = json.loads((run / "metrics.json").read_text())
     assert m["interrupted"] is True and 0 < m["ticks"] < 1200
@@ -84,7 +66,7 @@ def test_ctrl_c_keeps_what_ran(tmp_path):
 def test_bad_scenario_exits_2_and_writes_nothing(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "b"\nstart = [1, 1]\ngoal = [2, 2]\n[formation]\nn_agnts = 3\n')
-    res = _cli("simulate", str(bad), "--out", str(tmp_path / "run"), cwd=tmp_path)
+    res = run_cli("simulate", str(bad), "--out", str(tmp_path / "run"), cwd=tmp_path)
     assert res.returncode == 2
     assert "formation.n_agnts" in res.stderr and str(bad) in res.stderr
     assert not (tmp_path / "run").exists()
@@ -92,7 +74,7 @@ def test_bad_scenario_exits_2_and_writes_nothing(tmp_path):
 
 def test_start_inside_an_obstacle_is_a_clear_error(tmp_path):
     # 16 in a column centred on scenario 2's start reach 11 m behind it: outside the map
-    res = _cli("simulate", "scenario2", "--agents", "16", "--shape", "column", "--out",
+    res = run_cli("simulate", "scenario2", "--agents", "16", "--shape", "column", "--out",
                str(tmp_path / "run"), cwd=tmp_path)
     assert res.returncode == 2 and "would start inside an obstacle" in res.stderr
     assert not (tmp_path / "run").exists()  # nothing written for a run that cannot start
@@ -106,7 +88,7 @@ REQUIRED = {  # the issue's bars for 4 UGVs on both paper scenarios
 @pytest.mark.parametrize("profile", ["paper", "tuned"])
 @pytest.mark.parametrize("scenario", ["scenario1", "scenario2"])
 def test_paper_scenarios_hold_the_formation(scenario, profile, tmp_path):
-    res = _cli("simulate", scenario, "--vfh-profile", profile, "--out", str(tmp_path / "run"),
+    res = run_cli("simulate", scenario, "--vfh-profile", profile, "--out", str(tmp_path / "run"),
                "--no-plots", cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
@@ -120,7 +102,7 @@ def test_paper_scenarios_hold_the_formation(scenario, profile, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize(("agents", "shape"), [(8, "diamond"), (16, "grid")])
 def test_larger_fleets_in_other_shapes(agents, shape, tmp_path):
-    res = _cli("simulate", "scenario2", "--agents", str(agents), "--shape", shape,
+    res = run_cli("simulate", "scenario2", "--agents", str(agents), "--shape", shape,
                "--out", str(tmp_path / "run"), "--no-plots", cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())

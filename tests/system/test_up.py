@@ -9,19 +9,20 @@ wait here has a timeout.
 from __future__ import annotations
 
 import json
+import os
+import re
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
-from netutil import RouterProc, free_port
+from netutil import RouterProc, ctrl_c_when, free_port, run_cli
+
+from dfcoa_net.config import load_scenario, resolve_scenario
+from dfcoa_net.run.mcap_log import read_messages
+from dfcoa_net.run.rundir import scenario_toml
 
 TIMEOUT_S = 900
 
-
-def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "dfcoa_net.cli", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=TIMEOUT_S, check=False)
 
 
 # wall-clock figures exist only where there is a network; everything else must be equal
@@ -44,10 +45,10 @@ def _differences(a, b, path=""):
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", ["scenario1", "scenario2"])
 def test_lockstep_up_equals_simulate(scenario, tmp_path):
-    up = _cli("up", "--agents", "4", "--scenario", scenario, "--out", str(tmp_path / "up"),
+    up = run_cli("up", "--agents", "4", "--scenario", scenario, "--out", str(tmp_path / "up"),
               "--fleet", f"eq-{scenario}", cwd=tmp_path)
     assert up.returncode == 0, up.stdout[-3000:] + up.stderr[-3000:]
-    sim = _cli("simulate", scenario, "--out", str(tmp_path / "sim"), "--no-plots", cwd=tmp_path)
+    sim = run_cli("simulate", scenario, "--out", str(tmp_path / "sim"), "--no-plots", cwd=tmp_path)
     assert sim.returncode == 0, sim.stderr[-2000:]
     a = json.loads((tmp_path / "up" / "metrics.json").read_text())
     b = json.loads((tmp_path / "sim" / "metrics.json").read_text())
@@ -72,7 +73,7 @@ def test_lockstep_up_equals_simulate(scenario, tmp_path):
     # the report rebuilds metrics.json from the MCAP recording alone
     (tmp_path / "up" / "metrics.json").unlink()
     (tmp_path / "up" / "arrays.npz").unlink()
-    rep = _cli("report", str(tmp_path / "up"), cwd=tmp_path)
+    rep = run_cli("report", str(tmp_path / "up"), cwd=tmp_path)
     assert rep.returncode == 0, rep.stderr[-2000:]
     again = json.loads((tmp_path / "up" / "metrics.json").read_text())
     assert again == a
@@ -108,7 +109,7 @@ def test_two_hosts_two_linked_routers(tmp_path):
         a.stop()
     assert sorted(p.stem for p in (tmp_path / "host2" / "logs").glob("*.log")) == [
         "agent1", "agent2", "agent3", "agent4"]
-    sim = _cli("simulate", "scenario1", "--out", str(tmp_path / "sim"), "--no-plots",
+    sim = run_cli("simulate", "scenario1", "--out", str(tmp_path / "sim"), "--no-plots",
                cwd=tmp_path)
     assert sim.returncode == 0
     got = json.loads((tmp_path / "host1" / "metrics.json").read_text())
@@ -118,26 +119,11 @@ def test_two_hosts_two_linked_routers(tmp_path):
 
 @pytest.mark.slow
 def test_ctrl_c_stops_the_fleet_and_keeps_a_readable_recording(tmp_path):
-    import os
-    import re
-    import signal
-    import time
-
     run = tmp_path / "up"
     proc = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", "up", "--agents", "4",
                              "--out", str(run), "--fleet", "ctrlc"], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and not (run / "run.mcap").exists():
-            time.sleep(0.1)
-        time.sleep(4.0)  # some ticks
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=180)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=30)
+    out, err = ctrl_c_when(proc, run / "run.mcap", 4.0)  # some ticks
     assert proc.returncode == 130, out[-3000:] + err[-2000:]
     pids = [int(p) for p in re.findall(r"\(pid (\d+)\)", out)]
     assert len(pids) == 8  # router, recorder, leader, 4 agents, world
@@ -146,7 +132,7 @@ def test_ctrl_c_stops_the_fleet_and_keeps_a_readable_recording(tmp_path):
             os.kill(pid, 0)
     m = json.loads((run / "metrics.json").read_text())
     assert 0 < m["ticks"] < 1200 and m["collisions"] == 0
-    rep = _cli("report", str(run), cwd=tmp_path)  # the MCAP alone still rebuilds it
+    rep = run_cli("report", str(run), cwd=tmp_path)  # the MCAP alone still rebuilds it
     assert rep.returncode == 0, rep.stderr[-2000:]
 
 
@@ -155,12 +141,9 @@ def test_realtime_mode_keeps_pace_and_times_every_tick(tmp_path):
     # 4x real time on a 40 s stretch of scenario 2: the world paces itself, applies the newest
     # commands, and counts an answer that misses its period
     scen = tmp_path / "short.toml"
-    from dfcoa_net.config import load_scenario, resolve_scenario
-    from dfcoa_net.run.rundir import scenario_toml
-
     sc, _ = load_scenario(resolve_scenario("scenario2"))
     scen.write_text(scenario_toml(sc.with_overrides(duration_s=40.0)))
-    up = _cli("up", "--agents", "4", "--scenario", str(scen), "--mode", "realtime",
+    up = run_cli("up", "--agents", "4", "--scenario", str(scen), "--mode", "realtime",
               "--speed", "4", "--out", str(tmp_path / "rt"), "--fleet", "rt", cwd=tmp_path)
     assert up.returncode == 0, up.stdout[-3000:] + up.stderr[-2000:]
     m = json.loads((tmp_path / "rt" / "metrics.json").read_text())
@@ -168,8 +151,6 @@ def test_realtime_mode_keeps_pace_and_times_every_tick(tmp_path):
     assert m["latency_ms"]["p50"] > 0 and m["deadline_misses"] < 0.05 * 4 * 400
     assert m["fce_rms_m"] < 0.3  # the formation holds in realtime too
     # paced: the recorder's receive times of the clock ticks are dt / speed = 25 ms apart
-    from dfcoa_net.run.mcap_log import read_messages
-
     stamps = [t for _topic, kind, t, _p in read_messages(tmp_path / "rt" / "run.mcap")
               if kind == "clock"]
     period_ms = (stamps[-1] - stamps[0]) / (len(stamps) - 1) / 1e6
