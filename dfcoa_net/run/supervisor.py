@@ -61,7 +61,7 @@ class Proc:
 
 
 @dataclass
-class Fleet:
+class ProcessGroup:
     run_dir: Path
     procs: list[Proc] = field(default_factory=list)
 
@@ -141,14 +141,14 @@ def parse_only(text: str | None, n_agents: int) -> tuple[set[str], list[int]]:
 
 def run_up(scenario_file: Path, n_agents: int, run_dir: Path, lockstep: bool, speed: float,
            fleet_name: str, echo=print, connect: str | None = None, only: str | None = None,
-           mission_timeout_s: float = 3600.0) -> tuple[int, Fleet]:
+           mission_timeout_s: float = 3600.0) -> tuple[int, ProcessGroup]:
     """Run the mission; returns (exit code, the fleet's processes for the caller's report).
 
     ``connect``: use that router (another host's, or one already running) instead of starting
     one; ``only``: start just these roles (see ``parse_only``).
     """
     roles, agent_ids = parse_only(only, n_agents)
-    fleet = Fleet(run_dir)
+    fleet = ProcessGroup(run_dir)
     endpoint = connect or f"tcp/127.0.0.1:{free_port()}"
     common = ["--connect", endpoint, "--fleet", fleet_name, "--scenario", str(scenario_file),
               "--agents", str(n_agents)]
