@@ -62,6 +62,8 @@ class Proc:
 
 @dataclass
 class ProcessGroup:
+    """The processes this supervisor started, each with its log under ``run_dir/logs``."""
+
     run_dir: Path
     procs: list[Proc] = field(default_factory=list)
 
