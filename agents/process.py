@@ -6,19 +6,32 @@ calls ``AgentCore.step`` once per sensor frame and publishes the command and its
 
 Lockstep: a sensor frame of tick k is answered once VL(k) is held (the two come from different
 processes and may arrive in either order). Realtime: the newest VL state is used.
+
+Faults (DESIGN.md section 6): every ``timeouts.checkpoint_every_ticks`` it writes its checkpoint
+(estimate, covariance, odometry; atomically). Started with ``--resume`` it waits for its first
+sensor frame and starts its filter at the checkpoint moved by the odometry since, instead of at
+its initial pose. In realtime, when its sensors stop for ``timeouts.sensor_timeout_s`` it sends
+one stop command (lockstep has no wall-clock timeouts: a slow world is not a dead one).
 """
 
 from __future__ import annotations
 
 import queue
 import threading
+import time
+from pathlib import Path
+
+import numpy as np
 
 from dfcoa_net.config import NetworkConfig, Scenario
 from dfcoa_net.localization import LikelihoodField
+from dfcoa_net.localization.motion import apply_odometry_increment
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys, messages
 from dfcoa_net.net.session import FleetSession, decoding, stop_on_signals
-from dfcoa_net.run.engine import fleet_setup, make_agent
+from dfcoa_net.run import checkpoint as ckpt
+from dfcoa_net.run.engine import agent_rng, fleet_setup, make_agent
+from dfcoa_net.state import Command
 
 
 class Pairing:
@@ -68,10 +81,33 @@ class Pairing:
         return [(f, vl)]
 
 
+def _resumed_core(setup, agent_id: int, field, saved: ckpt.Checkpoint, frame):
+    """The agent's core started at its checkpoint moved by the odometry since it was written
+    (the UGV braked on after its agent died); the covariance grows by the MCL's initial one
+    to cover the odometry's error over that stretch."""
+    from dfcoa_net.agent import AgentCore
+
+    sc = setup.scenario
+    pose = apply_odometry_increment(saved.pose, saved.odom_pose, frame.odom_pose)
+    cov = saved.cov + np.diag(sc.mcl.initial_cov_diag)
+    return AgentCore(agent_id, sc, setup.grid, setup.offsets[agent_id - 1], pose,
+                     agent_rng(setup.seed, agent_id), likelihood_field=field, initial_cov=cov)
+
+
 def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: int,
-              net: NetworkConfig, lockstep: bool = True) -> int:
+              net: NetworkConfig, lockstep: bool = True, checkpoint: Path | None = None,
+              resume: bool = False) -> int:
     setup = fleet_setup(scenario, grid, n_agents, scenario.seed)
-    core = make_agent(setup, agent_id, LikelihoodField(grid, scenario.mcl))
+    field = LikelihoodField(grid, scenario.mcl)
+    core = make_agent(setup, agent_id, field)
+    saved = None
+    if resume:
+        try:
+            saved = ckpt.load(checkpoint, agent_id)
+            print(f"resume: checkpoint of tick {saved.tick} at "
+                  f"({saved.pose[0]:.2f}, {saved.pose[1]:.2f})", flush=True)
+        except ckpt.CheckpointError as exc:
+            print(f"warning: {exc}; starting from the initial pose", flush=True)
     limits = messages.Limits(max_agents=n_agents, max_beams=scenario.lidar.num_beams)
     drops = messages.DropCounter()
     work: queue.Queue = queue.Queue()
@@ -109,14 +145,36 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
         fs.declare_alive("agent", agent_id)  # after the subscriptions: ready means ready
         # the decentralisation invariant, stated where a test (and a user) can read it
         print(f"subscriptions: {' '.join(fs.subscriptions)}", flush=True)
+        # stop commands reuse the last tick with a newer seq (so the world takes them); every
+        # later command's seq is shifted past them
+        steps, extra_seq, stopped, last_frame_at, last_tick = 0, 0, False, None, -1
+        every = scenario.timeouts.checkpoint_every_ticks
+        timeout_s = scenario.timeouts.sensor_timeout_s
         while not stop.is_set():
             try:
-                frame, vl = work.get(timeout=0.2)
+                frame, vl = work.get(timeout=0.05)
             except queue.Empty:
+                if (not lockstep and not stopped and last_frame_at is not None
+                        and time.monotonic() - last_frame_at > timeout_s):
+                    cmd_pub.put(messages.encode_cmd(Command(
+                        agent_id, last_tick, steps + extra_seq, 0.0, 0.0, 0.0)))
+                    extra_seq, stopped = extra_seq + 1, True
+                    print(f"warning: no sensors for {timeout_s} s after tick {last_tick}: "
+                          "stop sent", flush=True)
                 continue
+            if saved is not None:
+                core, saved = _resumed_core(setup, agent_id, field, saved, frame), None
             cmd, status = core.step(frame, vl)
+            if extra_seq:
+                cmd = Command(cmd.agent_id, cmd.tick, cmd.seq + extra_seq, cmd.v_mps,
+                              cmd.w_radps, cmd.compute_s)
             cmd_pub.put(messages.encode_cmd(cmd))
             status_pub.put(messages.encode_status(status))
+            steps, stopped, last_frame_at, last_tick = steps + 1, False, time.monotonic(), \
+                frame.tick
+            if checkpoint is not None and frame.tick % every == 0:
+                ckpt.Checkpoint(agent_id, frame.tick, status.pose_est, status.cov,
+                                np.asarray(frame.odom_pose, dtype=float)).save(checkpoint)
     finally:
         print(drops.summary(), flush=True)
         fs.close()

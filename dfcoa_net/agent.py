@@ -21,12 +21,14 @@ import time
 import numpy as np
 
 from dfcoa_net.config import Scenario
+from dfcoa_net.control import kernels as control_kernels
 from dfcoa_net.control.formation import slot_targets
 from dfcoa_net.control.law import formation_law
-from dfcoa_net.control.neighbours import detect_neighbours
-from dfcoa_net.control.squeeze import squeeze_slot
+from dfcoa_net.control.neighbours import NeighbourDetector
+from dfcoa_net.control.squeeze import SlotSqueezer
 from dfcoa_net.control.vfh import SafetyFilter
 from dfcoa_net.localization import Mcl
+from dfcoa_net.localization import kernels as localization_kernels
 from dfcoa_net.localization.motion import apply_odometry_increment
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.state import AgentStatus, Command, SensorFrame, VLState
@@ -51,12 +53,13 @@ class AgentCore:
     ):
         self.agent_id = agent_id
         self._sc = scenario
-        self._grid = grid
         self.slot = np.asarray(slot, dtype=float)
         self.mcl = Mcl(likelihood_field if likelihood_field is not None else grid, scenario.mcl,
                        scenario.lidar, np.asarray(initial_pose, dtype=float), rng,
                        initial_cov=initial_cov)
         self.safety = SafetyFilter(scenario.vfh, scenario.robot, scenario.controller)
+        self._detector = NeighbourDetector(grid, scenario.vfh, scenario.robot.body_radius_m)
+        self._squeezer = SlotSqueezer(grid, scenario.robot.body_radius_m, scenario.formation)
         self._seq = 0
         self._last_cmd = np.zeros(2)
         self._last_est = np.asarray(initial_pose, dtype=float).copy()
@@ -66,9 +69,8 @@ class AgentCore:
         t0 = time.perf_counter()
         sc = self._sc
         predicted = _predict(self._last_est, self._last_odom, sensors.odom_pose)
-        det = detect_neighbours(sensors.ranges_m, sensors.angle_min_rad,
-                                sensors.angle_increment_rad, predicted, self._grid, sc.vfh,
-                                sc.robot.body_radius_m)
+        det = self._detector.detect(sensors.ranges_m, sensors.angle_min_rad,
+                                    sensors.angle_increment_rad, predicted)
         ranges = sensors.ranges_m
         if det.robot_beams.any():
             ranges = np.where(det.robot_beams, np.float32(np.nan), ranges)
@@ -88,9 +90,8 @@ class AgentCore:
         else:
             reason = None
         if reason is None:
-            slot = squeeze_slot(self.slot, vl.pose, vl.twist, self._grid,
-                                sc.robot.body_radius_m, sc.formation)
-            target = slot_targets(vl.pose, slot[None, :])[0]
+            slot = self._squeezer.slot(self.slot, vl.pose, vl.twist)
+            target = slot_targets(vl.pose, slot)
             law = formation_law(est.pose, vl.pose, vl.twist, slot, sc.controller)
             e_x, e_y = law.e_x, law.e_y
             v_req, w_req = law.v, law.w
@@ -115,13 +116,12 @@ class AgentCore:
 
 def _reframe(points: np.ndarray, old_pose: np.ndarray, new_pose: np.ndarray) -> np.ndarray:
     """Map-frame points seen from ``old_pose``, re-expressed as seen from ``new_pose``."""
-    if len(points) == 0 or np.array_equal(old_pose, new_pose):
+    if len(points) == 0 or old_pose.tolist() == new_pose.tolist():
         return points
     d = new_pose[2] - old_pose[2]
-    c, s = math.cos(d), math.sin(d)
-    rel = points - old_pose[:2]
-    return np.column_stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]]
-                           ) + new_pose[:2]
+    return control_kernels.reframe(np.ascontiguousarray(points, dtype=float),
+                                   float(old_pose[0]), float(old_pose[1]), float(new_pose[0]),
+                                   float(new_pose[1]), math.cos(d), math.sin(d))
 
 
 def _predict(est: np.ndarray, odom_prev: np.ndarray | None, odom: np.ndarray) -> np.ndarray:
@@ -131,3 +131,10 @@ def _predict(est: np.ndarray, odom_prev: np.ndarray | None, odom: np.ndarray) ->
 
 def _toward_zero(x: float, step: float) -> float:
     return float(np.sign(x) * max(abs(x) - step, 0.0))
+
+
+def warmup() -> None:
+    """Compile (or load from numba's cache) every kernel of the per-tick pipeline, so the first
+    tick an agent answers costs what every later one does."""
+    control_kernels.warmup()
+    localization_kernels.warmup()

@@ -255,13 +255,16 @@ def world(connect: ConnectOpt, scenario: ScenarioOpt = "scenario1", agents: Agen
 @app.command()
 def leader(connect: ConnectOpt, scenario: ScenarioOpt = "scenario1", agents: AgentsOpt = None,
            fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep,
-           seed: Annotated[int | None, typer.Option(min=0)] = None) -> None:
+           seed: Annotated[int | None, typer.Option(min=0)] = None,
+           standby: Annotated[bool, typer.Option(
+               help="Hot standby: follow the primary's VL state and take over from it when "
+               "its liveliness token goes away.")] = False) -> None:
     """The virtual leader: plans with improved A*, follows with pure pursuit, broadcasts VL."""
     from dfcoa_net.run.leader_proc import run_leader
 
     sc, grid, net = _role_setup(scenario, agents, connect, fleet, seed)
     raise typer.Exit(run_leader(sc, grid, sc.formation.n_agents, net,
-                                lockstep=mode == Mode.lockstep))
+                                lockstep=mode == Mode.lockstep, standby=standby))
 
 
 @app.command()
@@ -269,15 +272,24 @@ def agent(connect: ConnectOpt,
           id: Annotated[int, typer.Option("--id", min=1, help="This UGV's id (1-based).")],
           scenario: ScenarioOpt = "scenario1", agents: AgentsOpt = None,
           fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep,
-          seed: Annotated[int | None, typer.Option(min=0)] = None) -> None:
+          seed: Annotated[int | None, typer.Option(min=0)] = None,
+          checkpoint: Annotated[Path | None, typer.Option(
+              help="Write the estimate here (atomically) every timeouts.checkpoint_every_ticks."
+          )] = None,
+          resume: Annotated[bool, typer.Option(
+              help="Start from --checkpoint instead of the initial pose (after a restart).")
+          ] = False) -> None:
     """One UGV: its own MCL, neighbour detection, formation law and VFH* safety layer."""
     from dfcoa_net.agents.process import run_agent
 
     sc, grid, net = _role_setup(scenario, agents, connect, fleet, seed)
     if id > sc.formation.n_agents:
         raise _fail(f"--id {id}: the fleet has {sc.formation.n_agents} agents")
+    if resume and checkpoint is None:
+        raise _fail("--resume needs --checkpoint FILE")
     raise typer.Exit(run_agent(id, sc, grid, sc.formation.n_agents, net,
-                               lockstep=mode == Mode.lockstep))
+                               lockstep=mode == Mode.lockstep, checkpoint=checkpoint,
+                               resume=resume))
 
 
 @app.command()
@@ -309,16 +321,31 @@ def up(
         help="Use this router (e.g. another host's) instead of starting one.")] = None,
     only: Annotated[str | None, typer.Option(
         help="Start only these: world, leader, recorder, agents[:3,4 or 1-4].")] = None,
+    fault: Annotated[list[str] | None, typer.Option(
+        help="A fault, in simulated seconds (repeatable; added to the file's [[faults]]): "
+        "kill:agent2@30s, kill:leader@30s, freeze:agent1@20s+5s, restart:agent3@40s+3s, "
+        "delay:agent1=200ms~50ms@10s-60s (each direction of its link), "
+        "partition:leader@25s+3s (black hole), reset:agent2@30s, "
+        "disturb:agent1[=V,W]@0s-18s. +D is a duration, -T an end time.")] = None,
+    standby: Annotated[bool, typer.Option(
+        help="Also run a hot-standby leader that takes over when the primary dies.")] = False,
 ) -> None:
     """Start router, world, recorder, leader and N agents as separate OS processes, run the
-    mission, stop them all cleanly and print the Table 5 report."""
+    mission (with its fault schedule), stop them all cleanly and print the Table 5 report."""
     from dfcoa_net.leader import PlanningError
     from dfcoa_net.run.engine import StartPoseError, fleet_setup
+    from dfcoa_net.run.faults import FaultSpecError, parse_fault, with_faults
     from dfcoa_net.run.report import console_table
     from dfcoa_net.run.rundir import default_run_dir, scenario_toml, write_atomic
-    from dfcoa_net.run.supervisor import run_up
+    from dfcoa_net.run.supervisor import UpOptions, run_up
 
     sc, grid = _load(scenario, _fleet_overrides(agents, seed))
+    try:
+        sc = with_faults(sc, [parse_fault(f) for f in fault or ()])
+    except FaultSpecError as exc:
+        raise _fail(str(exc)) from exc
+    except ValidationError as exc:
+        raise _fail(format_validation_error("--fault", exc)) from exc
     try:
         fleet_setup(sc, grid, sc.formation.n_agents, sc.seed)  # refuse a bad start now
     except (StartPoseError, PlanningError) as exc:
@@ -336,12 +363,45 @@ def up(
     rc, _procs = run_up(scen_file, sc.formation.n_agents, run_dir, mode == Mode.lockstep,
                         speed, fleet, echo=lambda m: console.print(m, highlight=False,
                                                                      markup=False),
-                        connect=connect, only=only)
+                        connect=connect, only=only,
+                        options=UpOptions(list(sc.faults), sc.supervisor, standby, sc.dt_s,
+                                          sc.seed))
     metrics_file = run_dir / "metrics.json"
     if metrics_file.exists():
         console.print(console_table(json.loads(metrics_file.read_text())))
     console.print(f"run directory: {run_dir}", highlight=False)
     raise typer.Exit(rc)
+
+
+@app.command()
+def experiment(
+    file: Annotated[str, typer.Argument(help="Experiment TOML, or a bundled one's name "
+                                        "(see configs/experiments/).")],
+    out: Annotated[Path | None, typer.Option(
+        help="Output directory (default runs/<utc>-<experiment>).")] = None,
+) -> None:
+    """Run a fault-injection sweep: every condition x seed on a fresh fleet; writes
+    results.csv, results.md and results.png."""
+    from dfcoa_net.config import bundled_experiments, load_experiment
+    from dfcoa_net.run.experiment import run_experiment
+    from dfcoa_net.run.faults import FaultSpecError
+    from dfcoa_net.run.rundir import default_run_dir
+
+    path = Path(file)
+    if not path.exists() and file in bundled_experiments():
+        path = bundled_experiments()[file]
+    try:
+        exp = load_experiment(path)
+    except ConfigError as exc:
+        raise _fail(str(exc)) from exc
+    out_dir = out or default_run_dir(exp.name)
+    try:
+        rows = run_experiment(exp, path.parent, out_dir, console=console)
+    except (ConfigError, FaultSpecError, MapError) as exc:
+        raise _fail(str(exc)) from exc
+    console.print((out_dir / "results.md").read_text(), markup=False, highlight=False)
+    console.print(f"results: {out_dir}", highlight=False)
+    raise typer.Exit(1 if any(r["rc"] != 0 for r in rows) else 0)
 
 
 @app.command()

@@ -270,27 +270,65 @@ class MclConfig(Strict):
 
 
 class TimeoutConfig(Strict):
-    """Staleness limits. ``vl_timeout_s`` is applied by every agent (``no_leader``).
-    ``cmd_timeout_s`` (world: brake a UGV that stopped commanding) and ``sensor_timeout_s``
-    (agent: stop when its sensors stop) are the fault defences of DESIGN.md section 6; they
-    are validated now and acted on by the fault-injection work (issue 4)."""
+    """Staleness limits, the fault defences of DESIGN.md sections 4 and 6: every agent enters
+    ``no_leader`` when its VL state is older than ``vl_timeout_s`` and stops when its sensors
+    are older than ``sensor_timeout_s``; the world brakes a UGV whose agent sent no command for
+    ``cmd_timeout_s``. An agent writes its checkpoint (estimate and covariance, atomically)
+    every ``checkpoint_every_ticks``."""
 
     cmd_timeout_s: PosFloat = 0.5
     vl_timeout_s: PosFloat = 0.5
     sensor_timeout_s: PosFloat = 0.5
+    checkpoint_every_ticks: Annotated[int, Field(ge=1)] = 5
 
 
 # --------------------------------------------------------------------------- faults and metrics
 class FaultConfig(Strict):
-    """One scheduled fault (DESIGN.md section 8); executed by the supervisor (issue 4)."""
+    """One scheduled fault (DESIGN.md section 8), executed by the supervisor of ``up`` at
+    simulated time ``at_s``. It lasts ``duration_s`` or until ``until_s`` (kill: for good;
+    reset: an instant). ``delay`` adds ``delay_ms`` +- ``jitter_ms`` to each direction of the
+    target's link; ``disturb`` adds a twist (``v_mps``, ``w_radps``) to an agent's UGV.
+    The command-line spelling is parsed by ``dfcoa_net.run.faults.parse_fault``."""
 
-    kind: Literal["kill", "freeze", "restart", "delay", "partition", "disturb"]
-    target: Annotated[str, Field(pattern=r"^(agent[0-9]+|leader|world|recorder)$")]
+    kind: Literal["kill", "freeze", "restart", "delay", "partition", "reset", "disturb"]
+    target: Annotated[str, Field(pattern=r"^(agent[0-9]+|leader)$")]
     at_s: NonNegFloat
     duration_s: NonNegFloat | None = None
     until_s: NonNegFloat | None = None
     delay_ms: NonNegFloat = 0.0
     jitter_ms: NonNegFloat = 0.0
+    v_mps: Finite = 0.3
+    w_radps: Finite = 0.0
+
+    @model_validator(mode="after")
+    def _window(self) -> FaultConfig:
+        if self.duration_s is not None and self.until_s is not None:
+            raise ValueError("give duration_s or until_s, not both")
+        if self.until_s is not None and self.until_s <= self.at_s:
+            raise ValueError("until_s must be after at_s")
+        if self.kind in ("freeze", "restart", "partition", "delay", "disturb") and (
+                self.end_s is None):
+            raise ValueError(f"a {self.kind} fault needs duration_s or until_s")
+        if self.kind == "disturb" and not self.target.startswith("agent"):
+            raise ValueError("only an agent's UGV can be disturbed")
+        return self
+
+    @property
+    def end_s(self) -> float | None:
+        """When the fault ends (None: never, or an instant)."""
+        if self.until_s is not None:
+            return self.until_s
+        return None if self.duration_s is None else self.at_s + self.duration_s
+
+
+class SupervisorConfig(Strict):
+    """What ``up`` does when a process dies without a fault having killed it: ``never``
+    restart it (the run fails, naming it), or restart it ``on-failure`` after
+    ``restart_backoff_s``, doubling each time, at most ``restart_max`` times per process."""
+
+    restart: Literal["never", "on-failure"] = "never"
+    restart_backoff_s: PosFloat = 1.0
+    restart_max: Annotated[int, Field(ge=0, le=100)] = 3
 
 
 class MetricsConfig(Strict):
@@ -322,6 +360,9 @@ class NetworkConfig(Strict):
     startup_timeout_s: PosFloat = 60.0  # the world waits this long for every token
     lockstep_deadline_s: PosFloat = 5.0  # lockstep: an answer later than this is a miss
     plan_every_ticks: Annotated[int, Field(ge=1)] = 50  # the leader re-sends its plan
+    # the mission ends when the world declares it done; a world that vanished without doing so
+    # (killed, or this host cut off) ends it for the others after this long
+    world_gone_s: PosFloat = 15.0
 
 
 # --------------------------------------------------------------------------- scenario
@@ -353,6 +394,7 @@ class Scenario(Strict):
     metrics: MetricsConfig = MetricsConfig()
     disturbances: list[DisturbanceConfig] = []
     faults: list[FaultConfig] = []
+    supervisor: SupervisorConfig = SupervisorConfig()
 
     @property
     def n_ticks(self) -> int:
@@ -381,6 +423,11 @@ class Scenario(Strict):
         for i, d in enumerate(self.disturbances):
             if d.agent > self.formation.n_agents:
                 raise ValueError(f"disturbances.{i}.agent: no agent {d.agent} "
+                                 f"(formation.n_agents = {self.formation.n_agents})")
+        for i, f in enumerate(self.faults):
+            if f.target.startswith("agent") and not (
+                    1 <= int(f.target[5:]) <= self.formation.n_agents):
+                raise ValueError(f"faults.{i}.target: no {f.target} "
                                  f"(formation.n_agents = {self.formation.n_agents})")
         return self
 
@@ -436,3 +483,50 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
         # resolve now, so a resolved scenario written into a run directory still finds its map
         sc = sc.with_overrides(**{"map.path": str((p.parent / sc.map.path).resolve())})
     return sc, p.parent.resolve()
+
+
+# --------------------------------------------------------------------------- experiments
+class ConditionConfig(Strict):
+    """One condition of a sweep: a name and the faults (``--fault`` spelling) of its runs."""
+
+    name: Annotated[str, Field(min_length=1, max_length=64)]
+    faults: list[str] = []
+    standby: bool = False
+
+
+class ExperimentConfig(Strict):
+    """A fault-injection sweep (``dfcoa-net experiment FILE``): every condition on fresh
+    fleets, once per seed. ``scenario`` is a bundled name or a path relative to this file."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]
+    description: str = ""
+    scenario: str = "scenario1"
+    agents: Annotated[int, Field(ge=1, le=256)] = 4
+    mode: Literal["lockstep", "realtime"] = "realtime"
+    speed: PosFloat = 1.0
+    seeds: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=1)] = [1]
+    duration_s: PosFloat | None = None  # override the scenario's cap
+    conditions: Annotated[list[ConditionConfig], Field(min_length=1)]
+
+
+def bundled_experiments() -> dict[str, Path]:
+    """The sweeps shipped in ``configs/experiments/`` (issue 4's figures), by name."""
+    from importlib import resources
+
+    root = Path(str(resources.files("dfcoa_net.configs"))) / "experiments"
+    return {p.stem: p for p in sorted(root.glob("*.toml"))}
+
+
+def load_experiment(path: str | Path) -> ExperimentConfig:
+    """Read and validate an experiment TOML; ``ConfigError`` names the file, field, reason."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text())
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{p}: file not found") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML ({exc})") from exc
+    try:
+        return ExperimentConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(str(p), exc)) from exc

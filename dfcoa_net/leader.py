@@ -50,18 +50,27 @@ def initial_heading(scenario: Scenario, waypoints: np.ndarray) -> float:
 class VirtualLeader:
     """The VL's state between ticks: its pose, its pure-pursuit follower and the goal flag."""
 
-    def __init__(self, scenario: Scenario, plan: WorldPlan, pose: np.ndarray | None = None):
+    def __init__(self, scenario: Scenario, plan: WorldPlan, pose: np.ndarray | None = None,
+                 progress: float = 0.0, goal_reached: bool = False):
         lc = scenario.leader
         self._dt_s = scenario.dt_s
         self._goal_radius_m = lc.goal_radius_m
         self.plan = plan
         self._pursuit = PurePursuit(plan.waypoints, lc.lookahead_m, lc.desired_speed_mps,
-                                    lc.max_angular_speed_radps, goal_radius_m=lc.goal_radius_m)
+                                    lc.max_angular_speed_radps, goal_radius_m=lc.goal_radius_m,
+                                    initial_progress=progress)
         if pose is None:
             start = np.asarray(plan.waypoints[0], dtype=float)
             pose = np.array([start[0], start[1], initial_heading(scenario, plan.waypoints)])
         self.pose = np.asarray(pose, dtype=float).copy()
-        self.goal_reached = False
+        self.goal_reached = bool(goal_reached)
+
+    @classmethod
+    def resume(cls, scenario: Scenario, plan: WorldPlan, last: VLState) -> VirtualLeader:
+        """A leader that carries on from another's last published state (a hot standby taking
+        over): at tick ``last.tick + 1`` it holds the pose ``last``'s twist led to."""
+        pose = integrate_unicycle(last.pose[None, :], last.twist[None, :], scenario.dt_s)[0]
+        return cls(scenario, plan, pose, progress=last.progress, goal_reached=last.goal_reached)
 
     def step(self, tick: int) -> VLState:
         # the plan's last waypoint is the goal itself (plan_world ends exactly on it)

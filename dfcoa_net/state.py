@@ -19,6 +19,11 @@ import numpy as np
 
 def wrap_angle(a):
     """Wrap to (-pi, pi]. Works on scalars and arrays."""
+    if isinstance(a, (float, int)):
+        # one number (np.float64 is a float): Python's float % is np.mod's floor modulo, the
+        # same operations at a fraction of numpy's per-call cost
+        w = (a + math.pi) % (2.0 * math.pi) - math.pi
+        return math.pi if w == -math.pi else float(w)
     w = np.mod(np.asarray(a, dtype=float) + np.pi, 2 * np.pi) - np.pi
     w = np.where(w == -np.pi, np.pi, w)
     return float(w) if np.ndim(w) == 0 else w

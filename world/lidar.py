@@ -1,6 +1,6 @@
 """Simulated 2-D LiDAR of every UGV (DESIGN.md section 4; the sensor behind paper Algorithms 1, 3).
 
-Owns ``LidarModel``: ranges of all beams of all robots in one vectorised pass, seeing the static
+Owns ``LidarModel``: ranges of all beams of all robots in one compiled pass, seeing the static
 map and every *other* robot's disk body (dead robots included: they stay obstacles). Also owns
 ``march_map_ranges``, a plain fixed-step ray march used as the accuracy reference in the tests
 and as the speed baseline in ``dfcoa_net.bench.lidar``.
@@ -9,17 +9,17 @@ Beam layout: ``angle_min = -fov/2``, ``increment = fov / num_beams`` (robot fram
 heading), so with an even beam count beam ``num_beams // 2`` looks straight ahead, and a 360 deg
 scan covers ``[-pi, pi)`` without a duplicated beam. The sensor sits at the body centre.
 
-Map rays use sphere tracing on a distance field, made exact by a cell walk. The field holds, per
-cell, a lower bound on the distance from any point of the cell to the nearest blocked cell
-*boundary*: the Euclidean distance transform between cell centres, minus half a cell diagonal
-(centre of the blocked cell to its boundary), minus another half diagonal (any point of this cell
-to its centre). Each step is the larger of that bound and the distance to the next cell boundary
-along the ray: the first never enters an obstacle, the second never jumps over a cell, so no
-obstacle is skipped (not even a clipped corner) and the hit is placed exactly where the ray
-enters the first blocked cell (slab test). Far from obstacles the steps are long; close to them
-the walk is cell by cell, and beams still going after a few iterations are finished in chunks
-(see ``LidarModel``). Cells outside the map are blocked (as in
-``OccupancyGrid.is_blocked_world``), so every ray ends at the map edge at worst.
+Map rays are walked cell by cell in order (Amanatides-Woo, compiled: ``world.lidar_kernels``),
+and the range is the exact ray parameter where the ray enters the first blocked cell. Cells
+outside the map are blocked (as in ``OccupancyGrid.is_blocked_world``), so every ray ends at the
+map edge at worst; a sensor off the map or inside a blocked cell reads 0 (then no return, see
+below). Where a ray passes exactly through a grid corner, the walk visits the side cell across
+the horizontal boundary first. Far from obstacles the walk jumps instead of stepping, using a
+distance field that holds, per cell, a lower bound on the distance from any point of the cell to
+the nearest blocked cell *boundary*: the Euclidean distance transform between cell centres, minus
+half a cell diagonal (centre of the blocked cell to its boundary), minus another half diagonal
+(any point of this cell to its centre). A jump never enters an obstacle, so the jumps change the
+cost, not the result.
 
 Robot bodies use analytic ray-circle intersection, evaluated only for the few beams that can hit
 each nearby disk. The reported range is the minimum of both. Then, in order: Gaussian noise
@@ -37,10 +37,8 @@ from scipy import ndimage
 
 from dfcoa_net.config import LidarConfig
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.state import wrap_angle
 
-# Not a tunable: the overshoot (cells) that puts a cell-boundary step inside the next cell.
-_CELL_EPS = 1e-6
+from . import lidar_kernels
 
 
 def beam_layout(lidar: LidarConfig) -> tuple[float, float]:
@@ -48,14 +46,23 @@ def beam_layout(lidar: LidarConfig) -> tuple[float, float]:
     return -0.5 * lidar.fov_rad, lidar.fov_rad / lidar.num_beams
 
 
+def _step_field(blocked: np.ndarray) -> np.ndarray:
+    """The padded, flattened step field the map kernel walks (see the module docstring): one
+    ring of blocked cells around ``blocked`` (rows, cols), -1 on blocked cells, else the
+    free-space bound in cells. float64, so rounding cannot push a jump measurably into a cell."""
+    padded = np.pad(np.asarray(blocked, dtype=bool), 1, constant_values=True)
+    edt = ndimage.distance_transform_edt(~padded)
+    field = np.where(padded, -1.0, np.maximum(edt - math.sqrt(2.0), 0.0))
+    return np.ascontiguousarray(field, dtype=np.float64).ravel()
+
+
 class LidarModel:
     """All robots' scans against one static map.
 
-    ``sphere_iterations`` caps the vectorised sphere-tracing loop; the few beams still marching
-    after it (they graze a surface, where sphere steps shrink to single cells) are finished by
-    an exact cell walk that handles ``walk_chunk`` cells per axis and beam in each numpy call.
-    Both only trade Python overhead against wasted array work: the result does not depend on
-    them.
+    ``jump_min_cells`` is the shortest distance-field jump the map walk takes (below it the walk
+    goes cell by cell; ``math.inf`` makes it a pure cell walk). It only trades jumps against
+    cell steps: the result does not depend on it. Construction compiles the kernels (or loads
+    them from numba's cache), so no scan pays for compilation.
     """
 
     def __init__(
@@ -64,35 +71,25 @@ class LidarModel:
         lidar: LidarConfig,
         body_radius_m: float,
         *,
-        sphere_iterations: int = 16,
-        walk_chunk: int = 16,
+        jump_min_cells: float = 3.0,
     ) -> None:
-        if sphere_iterations < 0 or walk_chunk < 4:
-            raise ValueError("need sphere_iterations >= 0 and walk_chunk >= 4")
+        if not jump_min_cells > 0:
+            raise ValueError("need jump_min_cells > 0")
         self.grid = grid
         self.lidar = lidar
         self.body_radius_m = float(body_radius_m)
         self.angle_min_rad, self.angle_increment_rad = beam_layout(lidar)
-        self.sphere_iterations = int(sphere_iterations)
-        self.walk_chunk = int(walk_chunk)
-        self._res_m = grid.resolution_m
-        # Blocked padding: rays stop at the map edge, and a walk chunk that starts in free space
-        # (at most walk_chunk cells per axis) never indexes outside the padded array.
-        self._pad = self.walk_chunk + 2
-        blocked = np.pad(grid.blocked, self._pad, constant_values=True)
-        self._rows_padded, self._cols_padded = blocked.shape
-        # Cell units. EDT between centres minus half a diagonal bounds the distance from a cell
-        # centre to the nearest blocked square from below; another half diagonal covers any point
-        # of the cell. Free cells next to obstacles clamp at 0 (the cell-walk step takes over);
-        # blocked cells hold -1, so "field < 0" is the hit test.
-        edt = ndimage.distance_transform_edt(~blocked)
-        field = np.where(blocked, -1.0, np.maximum(edt - math.sqrt(2.0), 0.0))
-        self._step_field = field.astype(np.float32).ravel()
-        self._blocked_flat = blocked.ravel()
+        self.jump_min_cells = float(jump_min_cells)
+        self._field = _step_field(grid.blocked)
+        self._rows_padded, self._cols_padded = grid.rows + 2, grid.cols + 2
         self._beam_offsets = self.angle_min_rad + self.angle_increment_rad * np.arange(
             lidar.num_beams
         )
+        self._cos_off = np.cos(self._beam_offsets)
+        self._sin_off = np.sin(self._beam_offsets)
         self._full_circle = math.isclose(lidar.fov_rad, 2 * math.pi, rel_tol=1e-12)
+        # Compile the kernels (or load them from numba's cache) now rather than in the first scan.
+        self.true_ranges(np.zeros((2, 3)), np.zeros(0, dtype=np.int64))
 
     # ------------------------------------------------------------------------ public
     def beam_angles(self) -> np.ndarray:
@@ -121,184 +118,25 @@ class LidarModel:
     def true_ranges(self, poses: np.ndarray, scanners: np.ndarray) -> np.ndarray:
         """Noise-free float64 ranges (S, B) of robots ``scanners``; ``inf`` where nothing is hit
         within ``range_max_m`` (``range_min_m`` applies later, after noise)."""
-        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-        scanners = np.asarray(scanners, dtype=np.int64)
-        angles = poses[scanners, 2:3] + self._beam_offsets  # (S, B) map-frame beam angles
-        cos_a, sin_a = np.cos(angles).ravel(), np.sin(angles).ravel()
-        n_beams = self.lidar.num_beams
-        origins = np.repeat(poses[scanners, :2], n_beams, axis=0)
-        ranges = self._trace_map(origins, cos_a, sin_a)
-        self._hit_bodies(ranges, poses, scanners, cos_a, sin_a)
-        ranges[ranges > self.lidar.range_max_m] = np.inf
-        return ranges.reshape(len(scanners), n_beams)
-
-    # ------------------------------------------------------------------------ map rays
-    def _trace_map(
-        self, origins_xy: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray
-    ) -> np.ndarray:
-        """Map range (m) per beam; ``inf`` beyond range_max.
-
-        Each iteration steps ``max(sphere step, step into the next cell along the ray)``: the
-        sphere step is free space by construction and the cell step cannot jump over a cell, so
-        no obstacle is ever skipped and the first blocked cell the ray enters is found exactly.
-        """
-        res = self._res_m
+        # Fresh C-ordered, writable copies: the kernels are compiled for exactly that array type
+        # (a read-only input would otherwise trigger a second compilation).
+        poses = np.array(poses, dtype=np.float64, order="C").reshape(-1, 3)
+        scanners = np.array(scanners, dtype=np.int64, order="C").ravel()
+        cfg = self.lidar
+        ranges = np.empty((len(scanners), cfg.num_beams))
         ox, oy = self.grid.origin_xy
-        # Padded cell units: the integer part of a coordinate is its cell index. Origins off
-        # the map are clamped into the blocked border (they then report no return).
-        u0 = np.clip((origins_xy[:, 0] - ox) / res + self._pad, 0.0, self._cols_padded - 1.0)
-        v0 = np.clip((origins_xy[:, 1] - oy) / res + self._pad, 0.0, self._rows_padded - 1.0)
-        t_max = self.lidar.range_max_m / res
-        m = len(u0)
-        c = np.where(cos_a == 0.0, 1e-30, cos_a)  # keeps 1/c finite-signed; never crosses then
-        s = np.where(sin_a == 0.0, 1e-30, sin_a)
-        # One stacked state array, so dropping finished beams is a single fancy-index.
-        state = np.stack([
-            u0, v0, c, s, np.zeros(m), np.zeros(m), np.arange(m, dtype=float),
-            (c > 0).astype(float), (s > 0).astype(float), 1.0 / c, 1.0 / s,
-        ])
-        finished = []
-        field, cols = self._step_field, self._cols_padded
-        for _ in range(self.sphere_iterations):
-            u, v, c, s, t, _, _, bu, bv, inv_c, inv_s = state
-            pu = u + t * c
-            pv = v + t * s
-            iu = pu.astype(np.intp)
-            iv = pv.astype(np.intp)
-            sphere = field[iv * cols + iu]
-            done = (sphere < 0) | (t > t_max)
-            # Parameter distance to the next cell boundary on either axis, plus a hair so the
-            # point lands inside the next cell.
-            walk = np.minimum((iu + bu - pu) * inv_c, (iv + bv - pv) * inv_s) + _CELL_EPS
-            step = np.maximum(sphere, walk)
-            if done.any():
-                finished.append(state[:, done])
-                keep = ~done
-                state, step = state[:, keep], step[keep]
-                if state.shape[1] == 0:
-                    break
-            state[5] = step
-            state[4] += step
-        if state.shape[1]:
-            finished.append(self._walk_cells(state, t_max))
-        u, v, c, s, t, last, beam = np.concatenate(finished, axis=1)[:7]
-        pu, pv = u + t * c, v + t * s
-        hit = self._blocked_flat[pv.astype(np.intp) * cols + pu.astype(np.intp)]
-        hit &= t - last <= t_max
-        result = np.full(m, np.inf)
-        result[beam[hit].astype(np.intp)] = self._entry_t(
-            u[hit], v[hit], c[hit], s[hit], t[hit] - last[hit], t[hit]
+        lidar_kernels.map_ranges(
+            ranges, self._field, self._cols_padded, self._rows_padded, float(ox), float(oy),
+            float(self.grid.resolution_m), poses, scanners, self._cos_off, self._sin_off,
+            float(cfg.range_max_m), self.jump_min_cells,
         )
-        result *= res
-        result[result > self.lidar.range_max_m] = np.inf
-        return result
-
-    def _walk_cells(self, state: np.ndarray, t_max: float) -> np.ndarray:
-        """Exact cell-by-cell traversal for the beams left after sphere tracing.
-
-        Per chunk and beam: the current point, then the next ``walk_chunk`` boundary crossings
-        on each axis in order; the midpoint between consecutive ones lies in the next cell the
-        ray visits.
-        Returns finished state columns in the layout of ``_trace_map`` (t inside the first
-        blocked cell, ``t - last`` at the crossing where the ray entered it).
-        """
-        k = np.arange(self.walk_chunk)
-        cols = self._cols_padded
-        finished = []
-        while state.shape[1]:
-            u, v, c, s, t, _, _, bu, bv, inv_c, inv_s = state
-            pu, pv = u + t * c, v + t * s
-            tu = t + (pu.astype(np.intp) + bu - pu) * inv_c
-            tv = t + (pv.astype(np.intp) + bv - pv) * inv_s
-            tu = tu[:, None] + k * np.abs(inv_c)[:, None]
-            tv = tv[:, None] + k * np.abs(inv_s)[:, None]
-            t_end = np.minimum(tu[:, -1], tv[:, -1])  # both axes' crossings known up to here
-            # t itself leads: the sphere loop's last step was never checked, so the current
-            # cell is the first one visited.
-            cross = np.concatenate([t[:, None], np.sort(np.concatenate([tu, tv], axis=1), axis=1)],
-                                   axis=1)
-            # Crossings past t_end may be astronomically far (an axis-parallel ray): clamp them
-            # so every sampled index stays in the padded array; they are masked out anyway.
-            cross = np.minimum(cross, t_end[:, None])
-            mid = 0.5 * (cross[:, :-1] + cross[:, 1:])
-            cell = (v[:, None] + mid * s[:, None]).astype(np.intp) * cols + (
-                u[:, None] + mid * c[:, None]
-            ).astype(np.intp)
-            # Segments ending before t_end are complete; the next chunk restarts from the middle
-            # of the last of them (a point strictly inside a checked free cell, never on a
-            # boundary, so no cell is skipped or ambiguous).
-            valid = cross[:, 1:] < t_end[:, None]
-            blocked = self._blocked_flat[cell] & valid
-            first = np.argmax(blocked, axis=1)
-            rows = np.arange(len(first))
-            hit = blocked[rows, first]
-            resume = mid[rows, np.sum(valid, axis=1) - 1]
-            # A hit in the current cell was entered during the previous step (t - last).
-            entry = np.where(first == 0, t - state[5], cross[rows, first])
-            state[5] = np.where(hit, mid[rows, first] - entry, 0.0)
-            state[4] = np.where(hit, mid[rows, first], resume)
-            done = hit | (state[4] > t_max)
-            finished.append(state[:, done])
-            state = state[:, ~done]
-        return np.concatenate(finished, axis=1) if finished else state
-
-    @staticmethod
-    def _entry_t(u0, v0, c, s, t_free, t_hit):
-        """Ray parameter where the ray enters the blocked cell containing the point at
-        ``t_hit`` (slab test on that unit square), kept inside [t_free, t_hit]."""
-        cu = np.floor(u0 + t_hit * c)
-        cv = np.floor(v0 + t_hit * s)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tu = np.where(c > 0, cu - u0, cu + 1.0 - u0) / c
-            tv = np.where(s > 0, cv - v0, cv + 1.0 - v0) / s
-        tu = np.where(c == 0, -np.inf, tu)
-        tv = np.where(s == 0, -np.inf, tv)
-        return np.clip(np.maximum(tu, tv), t_free, t_hit)
-
-    # ------------------------------------------------------------------------ robot bodies
-    def _hit_bodies(self, ranges, poses, scanners, cos_a, sin_a) -> None:
-        """Lower ``ranges`` (flat, S*B) where a beam meets another robot's disk first.
-
-        A scanner inside another disk (an overlap the collision rule prevents) reads 0 there,
-        which the range_min check turns into no return."""
-        n = len(poses)
-        if n < 2:
-            return
-        radius = self.body_radius_m
-        reach = self.lidar.range_max_m + radius
-        # Pairs (scanner row a, body j) with the disk possibly in range, j != scanner.
-        d = poses[None, :, :2] - poses[scanners, None, :2]  # (S, N, 2)
-        dist = np.hypot(d[..., 0], d[..., 1])
-        a_idx, j_idx = np.nonzero((dist < reach) & (scanners[:, None] != np.arange(n)))
-        if len(a_idx) == 0:
-            return
-        dx, dy, dd = d[a_idx, j_idx, 0], d[a_idx, j_idx, 1], dist[a_idx, j_idx]
-        inc = self.angle_increment_rad
-        n_beams = self.lidar.num_beams
-        # Bearing of the disk centre relative to the middle of the field of view, so that
-        # angles outside a partial field of view map to indices outside [0, B).
-        half_fov = 0.5 * self.lidar.fov_rad
-        bearing = np.arctan2(dy, dx) - poses[scanners[a_idx], 2]
-        rel = wrap_angle(bearing - self.angle_min_rad - half_fov) + half_fov
-        centre_k = np.rint(rel / inc).astype(np.int64)
-        half_width = np.arcsin(np.minimum(1.0, radius / np.maximum(dd, 1e-12)))
-        span = np.ceil(half_width / inc).astype(np.int64) + 1
-        counts = 2 * span + 1
-        pair = np.repeat(np.arange(len(a_idx)), counts)
-        starts = np.cumsum(counts) - counts
-        k = centre_k[pair] + (np.arange(pair.size) - starts[pair]) - span[pair]
-        if self._full_circle:
-            k %= n_beams
-        else:
-            ok = (k >= 0) & (k < n_beams)
-            pair, k = pair[ok], k[ok]
-        beam = a_idx[pair] * n_beams + k
-        # |o + t u - c|^2 = R^2 with o at the scanner: t = b - sqrt(b^2 - (|c - o|^2 - R^2)).
-        b = dx[pair] * cos_a[beam] + dy[pair] * sin_a[beam]
-        disc = b * b - (dd[pair] ** 2 - radius * radius)
-        hits = (disc >= 0) & (b > 0)
-        t_hit = np.maximum(b[hits] - np.sqrt(disc[hits]), 0.0)
-        np.minimum.at(ranges, beam[hits], t_hit)
+        lidar_kernels.body_ranges(
+            ranges, poses, scanners, self._cos_off, self._sin_off, self.body_radius_m,
+            cfg.range_max_m + self.body_radius_m, self.angle_min_rad, self.angle_increment_rad,
+            self._full_circle,
+        )
+        ranges[ranges > cfg.range_max_m] = np.inf
+        return ranges
 
     # ------------------------------------------------------------------------ sensor errors
     def _corrupt(self, true_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -314,6 +152,12 @@ class LidarModel:
         return out
 
 
+def warmup() -> None:
+    """Compile (or load from numba's cache) the LiDAR kernels, so no timing includes compilation
+    (constructing any ``LidarModel`` does the same)."""
+    LidarModel(OccupancyGrid(np.zeros((4, 4), dtype=bool), 1.0), LidarConfig(), 0.5)
+
+
 def march_map_ranges(
     grid: OccupancyGrid,
     origins_xy: np.ndarray,
@@ -324,8 +168,8 @@ def march_map_ranges(
     """Reference map ranges: sample each ray every ``step_m`` and report the first sample that
     lies in a blocked cell (outside the map counts as blocked); ``inf`` past ``range_max_m``.
 
-    Vectorised over rays like ``LidarModel``; the cost grows as range / step, which is what makes
-    it a baseline and not the simulator.
+    Plain numpy, vectorised over rays; the cost grows as range / step, which is what makes it a
+    baseline and not the simulator.
     """
     origins_xy = np.asarray(origins_xy, dtype=float).reshape(-1, 2)
     angles_rad = np.asarray(angles_rad, dtype=float).ravel()

@@ -11,7 +11,13 @@ the newest command is applied).
 
 Before tick 0 it waits for the liveliness tokens of the leader, the recorder and every agent, so
 nothing is missed at the start. It ends settle_s after the VL reports the goal (or at the
-duration cap) and exits 0.
+duration cap), declares its ``done`` token (every process then leaves) and exits 0.
+
+Faults (DESIGN.md sections 4, 8): an agent whose token goes away (killed, frozen past its lease,
+cut off) is no longer waited for and gets no sensors; its UGV brakes to rest once it has had no
+command for ``cmd_timeout_s`` (``CommandHold``) and stays, an obstacle seen by the others'
+LiDAR. When the token comes back (a restart, a reconnect) the agent is served again. Each change
+is published as a presence ``Event``; ``truth.alive`` says which agents were up in each tick.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from dfcoa_net.net import keys, messages
 from dfcoa_net.net.session import FleetSession, decoding, stop_on_signals
 from dfcoa_net.run.engine import fleet_setup, make_world
 from dfcoa_net.state import TruthFrame
+from dfcoa_net.world.commands import CommandHold
 
 
 class _Inbox:
@@ -40,6 +47,10 @@ class _Inbox:
         self.alive: set[tuple[str, str]] = set()
         self.tick = 0  # the tick being run: commands for later ticks cannot be genuine
         self.n = n
+        self.changes: list[tuple[str, str, bool, float]] = []  # presence changes to announce
+
+    def agents_up(self) -> set[int]:
+        return {int(i) for r, i in self.alive if r == "agent" and i.isdigit()}
 
 
 def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: NetworkConfig,
@@ -77,6 +88,8 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netwo
 
     def on_alive(role: str, ident: str, up: bool) -> None:
         with box.cond:
+            if role != "world" and up != ((role, ident) in box.alive):
+                box.changes.append((role, ident, up, time.time()))
             (box.alive.add if up else box.alive.discard)((role, ident))
             box.cond.notify_all()
 
@@ -94,6 +107,7 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netwo
     try:
         clock_pub = fs.publisher(keys.clock(fs.fleet))
         truth_pub = fs.publisher(keys.truth(fs.fleet))
+        event_pub = fs.publisher(keys.events(fs.fleet))
         sensor_pubs = [fs.publisher(keys.sensors(fs.fleet, i + 1), reliable_block=lockstep)
                        for i in range(n_agents)]
         fs.subscribe(keys.vl_state(fs.fleet), decoding("vl_state", limits, drops, on_vl))
@@ -108,19 +122,36 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netwo
             print(f"error: not alive after {net.startup_timeout_s:.0f} s: {missing}",
                   flush=True)
             return 3
-        return _loop(scenario, world, n_agents, lockstep, speed, net.lockstep_deadline_s, box, wait,
-                     stop, clock_pub, truth_pub, sensor_pubs)
+        with box.cond:
+            box.changes.clear()  # the start-up arrivals are not news
+        rc = _loop(scenario, world, n_agents, lockstep, speed, net.lockstep_deadline_s, box, wait,
+                   stop, clock_pub, truth_pub, sensor_pubs, event_pub)
+        fs.declare_done()
+        time.sleep(min(0.5, net.lease_s))  # let the done token reach everyone before closing
+        return rc
     finally:
         print(drops.summary(), flush=True)
         fs.close()
 
 
+def _announce(box: _Inbox, event_pub, k: int, dt: float) -> None:
+    with box.cond:
+        changes, box.changes = box.changes, []
+    for role, ident, up, wall_s in changes:
+        event_pub.put(messages.encode_event(messages.Event(
+            "world", "presence", f"{role}{ident}" if role == "agent" else role,
+            "up" if up else "down", k, k * dt, wall_s)))
+        print(f"tick {k}: {role} {ident} {'up' if up else 'down'}", flush=True)
+
+
 def _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait, stop,
-          clock_pub, truth_pub, sensor_pubs) -> int:
+          clock_pub, truth_pub, sensor_pubs, event_pub) -> int:
     dt = scenario.dt_s
     settle_ticks = int(round(scenario.settle_s / dt))
     goal_tick = None
-    last_cmd = np.zeros((n_agents, 2))
+    hold = CommandHold(n_agents, dt, scenario.timeouts.cmd_timeout_s,
+                       scenario.controller.max_decel_mps2)
+    applied: dict[int, tuple[int, int]] = {}  # agent id -> (tick, seq) of the last command taken
     t_start = time.perf_counter()
     print(f"ticking: t0 {time.time():.3f}", flush=True)  # start-up ends here (bench up reads it)
     k = -1
@@ -133,10 +164,12 @@ def _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
                 break
         with box.cond:
             box.tick = k
+            up = box.agents_up()
+        _announce(box, event_pub, k, dt)
         clock_pub.put(messages.encode_clock(k, k * dt))
         # sensing overlaps the leader's step: agents pair sensors(k) with VL(k) themselves,
         # and the world needs VL(k) only for its goal flag, so the results are the same
-        frames = world.sense()
+        frames = [f for f in world.sense() if f.agent_id in up]
         sent_at = time.perf_counter()
         for f in frames:
             sensor_pubs[f.agent_id - 1].put(messages.encode_sensors(f))
@@ -151,9 +184,10 @@ def _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
         # bound (a miss means a dead or frozen agent), in realtime the end of this tick's period
         deadline_s = (cmd_deadline_s if lockstep
                       else t_start + (k + 1) * dt / speed - time.perf_counter())
+        # an agent that goes down meanwhile is not waited for (its token left: killed or cut off)
         wait(lambda k=k, ids=live_ids: all(
-            box.cmds.get(i) is not None and box.cmds[i].tick >= k for i in ids),
-            max(deadline_s, 0.0))
+            (box.cmds.get(i) is not None and box.cmds[i].tick >= k) or ("agent", str(i))
+            not in box.alive for i in ids), max(deadline_s, 0.0))
         latency_ms = np.full(n_agents, np.nan)
         misses = 0
         with box.cond:
@@ -164,10 +198,13 @@ def _loop(scenario, world, n_agents, lockstep, speed, cmd_deadline_s, box, wait,
                     latency_ms[i - 1] = (box.cmd_arrival[i] - sent_at) * 1e3
                 else:
                     misses += 1  # no answer to tick k in time: the last command is held
-                if c is not None and (not lockstep or c.tick == k):
-                    last_cmd[i - 1] = (c.v_mps, c.w_radps)
-        poses_before, alive = world.poses.copy(), world.alive.copy()
-        truth = world.step(last_cmd)
+                if c is not None and (not lockstep or c.tick == k) and (
+                        applied.get(i) != (c.tick, c.seq)):
+                    hold.received(i - 1, c.v_mps, c.w_radps)
+                    applied[i] = (c.tick, c.seq)
+            alive = np.array([("agent", str(i + 1)) in box.alive for i in range(n_agents)])
+        poses_before = world.poses.copy()
+        truth = world.step(hold.twists())
         truth_pub.put(messages.encode_truth(TruthFrame(k, k * dt, poses_before, truth.twists,
                                                         alive, truth.collisions, latency_ms,
                                                         misses)))

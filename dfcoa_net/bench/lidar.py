@@ -1,4 +1,4 @@
-"""World LiDAR and world-tick benchmark (DESIGN.md section 4: vectorised over beams and robots).
+"""World LiDAR and world-tick benchmark (DESIGN.md section 4: one compiled pass over all beams).
 
 Owns ``run_lidar_bench`` (times ``LidarModel.scan`` for several fleet sizes, a fixed-step ray
 march baseline in the same run, and one whole ``WorldSim.sense`` + ``step``), ``format_lidar_bench``
@@ -9,8 +9,9 @@ placed at random free poses (clear of obstacles and of each other), with a fresh
 every timed scan from a pool drawn before timing. The scan is the full sensor (map, other
 robots' bodies, noise). The baseline is the obvious vectorised implementation of the map part
 alone: every beam sampled at half-cell steps until it hits (``march_map_ranges``), run on a few
-scans and reported as a ratio. Targets from the brief: 4 robots x 360 beams <= 2 ms, 64 robots
-<= 40 ms.
+scans and reported as a ratio. The LiDAR kernels are compiled (or loaded from numba's cache)
+before anything is timed, and the first scans of every case are untimed warm-up. Targets:
+4 robots x 360 beams <= 0.3 ms, 64 robots <= 40 ms.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 from dfcoa_net.config import LidarConfig, OdometryConfig, RobotConfig
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.world.lidar import LidarModel, march_map_ranges
+from dfcoa_net.world.lidar import warmup as lidar_warmup
 from dfcoa_net.world.sim import WorldSim
 
 
@@ -64,6 +66,7 @@ def run_lidar_bench(
 ) -> list[dict]:
     """One row per fleet size (scan mean/p90 ms, baseline mean ms, speed-up) and one row for a
     4-robot ``WorldSim.sense`` + ``step`` tick (baseline fields are None there)."""
+    lidar_warmup()
     grid = bench_map()
     robot = RobotConfig()
     lidar = LidarConfig(num_beams=num_beams)

@@ -54,6 +54,9 @@ def slot_targets(vl_pose: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     vl_pose = np.asarray(vl_pose, dtype=float)
     s = np.asarray(offsets, dtype=float)
     c, sn = math.cos(vl_pose[2]), math.sin(vl_pose[2])
+    if s.shape == (2,):  # one agent's slot, every tick: plain floats, the same arithmetic
+        px, py, sx, sy = float(vl_pose[0]), float(vl_pose[1]), float(s[0]), float(s[1])
+        return np.array([px + c * sx - sn * sy, py + sn * sx + c * sy])
     x = vl_pose[0] + c * s[..., 0] - sn * s[..., 1]
     y = vl_pose[1] + sn * s[..., 0] + c * s[..., 1]
     return np.stack([x, y], axis=-1)

@@ -25,6 +25,7 @@ the two differ by the rotation R(theta_l) only, so |e| is the same.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,16 +103,16 @@ def saturate(v: float, w: float, cfg: ControllerConfig) -> tuple[float, float]:
 
 
 def _raw(x, y, th, xl, yl, thl, v_l, w_l, sx, sy, cfg: ControllerConfig):
-    """The unsaturated law; works elementwise on floats or broadcastable arrays."""
+    """The unsaturated law on plain floats (the per-tick single-agent path)."""
     d = cfg.tracking_offset_m
-    cl, sl = np.cos(thl), np.sin(thl)
-    px, py = x + d * np.cos(th) - xl, y + d * np.sin(th) - yl
+    cl, sl = math.cos(thl), math.sin(thl)
+    px, py = x + d * math.cos(th) - xl, y + d * math.sin(th) - yl
     lx, ly = cl * px + sl * py, -sl * px + cl * py
     e_x, e_y = sx + d - lx, sy - ly
     a = cfg.k1 * e_x + v_l - w_l * ly
     b = cfg.k2 * e_y + w_l * lx
     delta = th - thl
-    cd, sd = np.cos(delta), np.sin(delta)
+    cd, sd = math.cos(delta), math.sin(delta)
     return a * cd + b * sd, (b * cd - a * sd) / d, e_x, e_y
 
 

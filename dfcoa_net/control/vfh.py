@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dfcoa_net.config import ControllerConfig, RobotConfig, VfhConfig
+from dfcoa_net.control import kernels
 from dfcoa_net.state import wrap_angle
 
 _TWO_PI = 2.0 * math.pi
@@ -41,27 +42,21 @@ def sector_centres(n: int) -> np.ndarray:
 
 def sector_of(bearing, n: int):
     """Algorithm 1's round(theta / dtheta), as a sector index in 0..n-1."""
+    if isinstance(bearing, float):  # one bearing: round() also takes halves to even, as rint
+        return round(bearing / (_TWO_PI / n)) % n
     k = np.rint(np.asarray(bearing, dtype=float) / (_TWO_PI / n)).astype(np.int64) % n
     return int(k) if k.ndim == 0 else k
 
 
 def polar_histogram(rel_xy: np.ndarray, n: int, distance_limit_m: float) -> np.ndarray:
     """Sum of 1/d^2 per sector over points (relative to the robot) with d <= distance_limit_m."""
-    d = np.hypot(rel_xy[:, 0], rel_xy[:, 1])
-    sel = (d <= distance_limit_m) & (d > 0.0)
-    k = sector_of(np.arctan2(rel_xy[sel, 1], rel_xy[sel, 0]), n)
-    return np.bincount(k, weights=1.0 / d[sel] ** 2, minlength=n).astype(float)
+    return kernels.polar_histogram(_points(rel_xy), int(n), float(distance_limit_m))
 
 
 def add_repulsion(h: np.ndarray, rel_nb: np.ndarray, d_safe_m: float, gain: float) -> np.ndarray:
     """A copy of ``h`` plus gain (d_safe - d) at each neighbour closer than d_safe (step 2)."""
-    out = np.array(h, dtype=float)
-    if len(rel_nb) == 0:
-        return out
-    d = np.hypot(rel_nb[:, 0], rel_nb[:, 1])
-    sel = d < d_safe_m
-    k = sector_of(np.arctan2(rel_nb[sel, 1], rel_nb[sel, 0]), len(out))
-    return out + np.bincount(k, weights=gain * (d_safe_m - d[sel]), minlength=len(out))
+    return kernels.add_repulsion(np.ascontiguousarray(h, dtype=float), _points(rel_nb),
+                                 float(d_safe_m), float(gain))
 
 
 def swept_mask(rel_xy: np.ndarray, n: int, radius_m: float, reach_m: float) -> np.ndarray:
@@ -72,36 +67,38 @@ def swept_mask(rel_xy: np.ndarray, n: int, radius_m: float, reach_m: float) -> n
     to a parallel wall at 0.55 m that rule masks every direction leaning toward the wall at all,
     so a robot squeezed past an obstacle could never hand back to formation keeping. The swept
     test masks only the directions that really lead into something soon (measured: a direction
-    12.8 deg toward that wall is the first one masked with r = 0.35 m, reach 0.9 m).
+    12.8 deg toward that wall is the first one masked with r = 0.35 m, reach 0.9 m). Only points
+    ahead along a direction can be run into; one already inside the radius must not mask the
+    directions leading away from it, or a robot grazing a corner could never leave.
     """
-    if len(rel_xy) == 0:
-        return np.zeros(n, dtype=bool)
-    d = np.hypot(rel_xy[:, 0], rel_xy[:, 1])
-    pts = rel_xy[(d <= reach_m + radius_m) & (d > 0.0)]
-    if len(pts) == 0:
-        return np.zeros(n, dtype=bool)
-    centres = sector_centres(n)
-    c, s = np.cos(centres)[:, None], np.sin(centres)[:, None]
-    x = c * pts[None, :, 0] + s * pts[None, :, 1]  # (n, P) along each direction
-    y = c * pts[None, :, 1] - s * pts[None, :, 0]  # (n, P) across it
-    # only points ahead along a direction can be run into; one already inside the radius must
-    # not mask the directions leading away from it, or a robot grazing a corner could never leave
-    hit = (np.abs(y) < radius_m) & (x > 0.0)
-    contact = x - np.sqrt(np.maximum(radius_m**2 - y * y, 0.0))
-    return (hit & (contact < reach_m)).any(axis=1)
+    return _SectorTable(int(n)).swept_mask(_points(rel_xy), radius_m, reach_m)
 
 
 def select_direction(h: np.ndarray, free: np.ndarray, theta_goal: float, theta_r: float,
                      alpha: float, beta: float, gamma: float) -> tuple[float, int]:
     """argmin over free sectors of J (Eq. 29); (nan, -1) when no sector is free."""
-    if not free.any():
-        return math.nan, -1
-    centres = sector_centres(len(h))
-    j = (alpha * h + beta * np.abs(wrap_angle(centres - theta_goal))
-         + gamma * np.abs(wrap_angle(centres - theta_r)))
-    j = np.where(free, j, np.inf)
-    k = int(np.argmin(j))
-    return float(centres[k]), k
+    return _SectorTable(len(h)).select(h, free, theta_goal, theta_r, alpha, beta, gamma)
+
+
+class _SectorTable:
+    """The sector centres of an n-sector histogram and their cos/sin, computed once."""
+
+    def __init__(self, n: int):
+        self.centres = sector_centres(n)
+        self.cos = np.cos(self.centres)
+        self.sin = np.sin(self.centres)
+
+    def swept_mask(self, rel: np.ndarray, radius_m: float, reach_m: float) -> np.ndarray:
+        return kernels.swept_mask(rel, self.cos, self.sin, float(radius_m), float(radius_m) ** 2,
+                                  float(reach_m), float(reach_m) + float(radius_m))
+
+    def select(self, h, free, theta_goal: float, theta_r: float, alpha: float, beta: float,
+               gamma: float) -> tuple[float, int]:
+        k = kernels.select_direction(np.ascontiguousarray(h, dtype=float),
+                                     np.ascontiguousarray(free, dtype=bool), self.centres,
+                                     float(theta_goal), float(theta_r), float(alpha),
+                                     float(beta), float(gamma))
+        return (float(self.centres[k]), k) if k >= 0 else (math.nan, -1)
 
 
 @dataclass(frozen=True)
@@ -127,6 +124,7 @@ class VfhStar:
     def __init__(self, cfg: VfhConfig, body_radius_m: float, margin_m: float = 0.1):
         self.cfg = cfg
         self.radius_m = body_radius_m + margin_m
+        self.sectors = _SectorTable(cfg.num_sectors)
         self.blocked = np.zeros(cfg.num_sectors, dtype=bool)
         self.obstacle_blocked = np.zeros(cfg.num_sectors, dtype=bool)
 
@@ -152,15 +150,16 @@ class VfhStar:
         tolerates duplicates, unlike the histogram's sum.
         """
         c = self.cfg
-        n = c.num_sectors
-        h_scan = polar_histogram(rel_points, n, c.distance_limit_m)
-        h = add_repulsion(h_scan, rel_neighbours, c.d_safe_m, c.repulsive_gain)
+        rel_points, rel_neighbours = _points(rel_points), _points(rel_neighbours)
+        h_scan = kernels.polar_histogram(rel_points, c.num_sectors, c.distance_limit_m)
+        h = kernels.add_repulsion(h_scan, rel_neighbours, c.d_safe_m, c.repulsive_gain)
         blocked = self.update_binary(h)
         self.obstacle_blocked = self._hysteresis(h_scan, self.obstacle_blocked)
-        mp = rel_points if rel_mask_points is None else rel_mask_points
-        masked = swept_mask(mp, n, self.radius_m, c.avoid_distance_m)
+        mp = rel_points if rel_mask_points is None else _points(rel_mask_points)
+        masked = self.sectors.swept_mask(mp, self.radius_m, c.avoid_distance_m)
         free = ~blocked & ~masked
-        theta, _ = select_direction(h, free, theta_goal, float(pose[2]), c.alpha, c.beta, c.gamma)
+        theta, _ = self.sectors.select(h, free, theta_goal, float(pose[2]), c.alpha, c.beta,
+                                       c.gamma)
         return VfhResult(theta, h, blocked, self.obstacle_blocked.copy(), masked, free)
 
 
@@ -182,16 +181,9 @@ def corridor_clearance(rel_xy: np.ndarray, direction_rad: float, half_width_m: f
     Points with forward coordinate x > 0 and |y| < half width count; the distance is
     x - sqrt(r^2 - y^2) (the disk's exact contact distance) for |y| < r and x beyond that.
     """
-    if len(rel_xy) == 0:
-        return math.inf
-    c, s = math.cos(direction_rad), math.sin(direction_rad)
-    x = c * rel_xy[:, 0] + s * rel_xy[:, 1]
-    y = c * rel_xy[:, 1] - s * rel_xy[:, 0]
-    sel = (x > 0.0) & (np.abs(y) < half_width_m)
-    if not sel.any():
-        return math.inf
-    ys = y[sel]
-    return float(np.min(x[sel] - np.sqrt(np.maximum(body_radius_m**2 - ys * ys, 0.0))))
+    return kernels.corridor_clearance(_points(rel_xy), math.cos(direction_rad),
+                                      math.sin(direction_rad), float(half_width_m),
+                                      float(body_radius_m) ** 2)
 
 
 class SafetyFilter:
@@ -244,13 +236,16 @@ class SafetyFilter:
         self.vfh.reset()
         self.avoiding = False
 
-    def _static_mask(self, rel_all: np.ndarray, rel_nb: np.ndarray) -> np.ndarray:
-        """Swept mask of the points that do not lie on a detected neighbour's body."""
-        if len(rel_nb) and len(rel_all):
-            d2 = ((rel_all[:, None, :] - rel_nb[None, :, :]) ** 2).sum(axis=-1)
-            rel_all = rel_all[~(d2 < (self.r_m + self.cfg.unexplained_m) ** 2).any(axis=1)]
-        return swept_mask(rel_all, self.cfg.num_sectors, self.vfh.radius_m,
-                          self.cfg.avoid_distance_m)
+    def _static_blocked(self, rel_all: np.ndarray, rel_nb: np.ndarray, direction_rad: float
+                        ) -> bool:
+        """Is ``direction_rad``'s sector in the swept mask of the points that do not lie on a
+        detected neighbour's body?"""
+        c, sc = self.cfg, self.vfh.sectors
+        k = sector_of(direction_rad, c.num_sectors)
+        radius_m = self.vfh.radius_m
+        return kernels.static_sweep_hits(
+            rel_all, rel_nb, (self.r_m + c.unexplained_m) ** 2, sc.cos[k], sc.sin[k], radius_m,
+            radius_m**2, c.avoid_distance_m, c.avoid_distance_m + radius_m)
 
     def step(self, pose_est, points_map, neighbours, unknown_points, v_cmd: float, w_cmd: float,
              target_xy) -> FilterOutput:
@@ -260,32 +255,30 @@ class SafetyFilter:
         OR/min checks (mask, clearances) and are never counted twice in the histogram. Empty
         arrays or None are fine. ``target_xy`` is the own slot target (theta_goal)."""
         c, r = self.cfg, self.r_m
-        pose = np.asarray(pose_est, dtype=float)
-        xy, th = pose[:2], float(pose[2])
+        x, y, th = (float(v) for v in pose_est)
         v_cmd, w_cmd = float(v_cmd), float(w_cmd)
-        rel = _rel(points_map, xy)
-        rel_nb = _rel(neighbours, xy)
+        rel = kernels.relative(_points(points_map), x, y)
+        rel_nb = kernels.relative(_points(neighbours), x, y)
         rel_all = rel if unknown_points is None or len(unknown_points) == 0 else np.concatenate(
-            [rel, _rel(unknown_points, xy)])
-        tgt = np.asarray(target_xy, dtype=float) - xy
-        theta_goal = math.atan2(tgt[1], tgt[0]) if math.hypot(tgt[0], tgt[1]) > 1e-6 else th
-        res = self.vfh.step(pose, rel, rel_nb, theta_goal, rel_all)
+            [rel, kernels.relative(_points(unknown_points), x, y)])
+        tgt_x, tgt_y = float(target_xy[0]) - x, float(target_xy[1]) - y
+        theta_goal = math.atan2(tgt_y, tgt_x) if math.hypot(tgt_x, tgt_y) > 1e-6 else th
+        res = self.vfh.step(pose_est, rel, rel_nb, theta_goal, rel_all)
         self.last = res
-        n = c.num_sectors
 
-        d_all = np.hypot(rel_all[:, 0], rel_all[:, 1])
-        near = rel_all[d_all < self._near_m]
-        hw = self.half_width_m
+        near, d_min = kernels.near_points(rel_all, self._near_m)
+        hw, r2 = self.half_width_m, r**2
         d_tp = self.ctl.tracking_offset_m
         theta_form = wrap_angle(th + math.atan2(d_tp * w_cmd, v_cmd))
         p_speed = math.hypot(v_cmd, d_tp * w_cmd)  # speed the law asks of the tracking point
-        c_clear = min(corridor_clearance(near, theta_form, hw, r),
-                      corridor_clearance(near, th, hw, r))
-        k_form = sector_of(theta_form, n)
+        c_th, s_th = math.cos(th), math.sin(th)
+        c_clear = min(kernels.corridor_clearance(near, math.cos(theta_form),
+                                                 math.sin(theta_form), hw, r2),
+                      kernels.corridor_clearance(near, c_th, s_th, hw, r2))
         # "blocked" means the body, moving the way the formation asks, touches a static point
         # within avoid_distance_m (the swept mask), not merely a dense sector: a wall running
         # 0.55 m beside a squeezed robot is dense in every sector leaning toward it.
-        form_blocked = bool(self._static_mask(rel_all, rel_nb)[k_form])
+        form_blocked = self._static_blocked(rel_all, rel_nb, theta_form)
         if not self.avoiding:
             # only a command that drives forward can run into something
             self.avoiding = v_cmd > 1e-3 and (form_blocked or c_clear < c.avoid_distance_m)
@@ -298,14 +291,14 @@ class SafetyFilter:
         theta_star = res.theta_star
         if not math.isfinite(theta_star):
             # nothing is free: face the least dense sector and let the stop rule hold v
-            theta_star = float(sector_centres(n)[int(np.argmin(res.histogram))])
-        s_head = corridor_clearance(near, th, r, r)
+            theta_star = float(self.vfh.sectors.centres[int(np.argmin(res.histogram))])
+        s_head = kernels.corridor_clearance(near, c_th, s_th, r, r2)
         if self.avoiding:
             err = wrap_angle(theta_star - th)
             # a gentler turn rate than the law's limit: avoidance is a correction, and hard
             # turns of one robot are what the VCE (mean angular velocity) pays for
             w_max = min(c.avoid_max_angular_speed_radps, self.ctl.max_angular_speed_radps)
-            w = float(np.clip(self.heading_gain_per_s * err, -w_max, w_max))
+            w = min(max(self.heading_gain_per_s * err, -w_max), w_max)
             v = (min(p_speed, self.ctl.max_speed_mps) * max(0.0, math.cos(err))
                  * _ramp(s_head, c.stop_distance_m, c.avoid_distance_m))
             if not math.isfinite(res.theta_star):
@@ -317,10 +310,14 @@ class SafetyFilter:
         # hard rules in every mode: never move into anything under the stop distance (reverse is
         # checked behind the robot), and slow down behind a close neighbour
         if v != 0.0:
-            travel = th if v > 0 else wrap_angle(th + math.pi)
-            s_travel = s_head if v > 0 else corridor_clearance(near, travel, r, r)
-            v *= _ramp(_neighbour_gap(rel_nb, travel, hw, r), c.stop_distance_m,
-                       c.avoid_distance_m)
+            if v > 0:
+                c_tr, s_tr, s_travel = c_th, s_th, s_head
+            else:
+                travel = wrap_angle(th + math.pi)
+                c_tr, s_tr = math.cos(travel), math.sin(travel)
+                s_travel = kernels.corridor_clearance(near, c_tr, s_tr, r, r2)
+            gap = kernels.neighbour_gap(rel_nb, c_tr, s_tr, hw + r, 2.0 * r)
+            v *= _ramp(gap, c.stop_distance_m, c.avoid_distance_m)
             if s_travel < c.stop_distance_m:
                 v = 0.0
             if v == 0.0:
@@ -329,16 +326,15 @@ class SafetyFilter:
             mode = "safe_stop"
         if mode == "safe_stop" and (self.avoiding or not math.isfinite(res.theta_star)):
             steer = theta_star
-        min_clear = float(d_all.min()) - r if len(d_all) else math.inf
+        min_clear = d_min - r if len(rel_all) else math.inf
         return FilterOutput(float(v), float(w), mode, float(steer), min_clear, s_head)
 
 
-def _rel(points, xy: np.ndarray) -> np.ndarray:
-    if points is None or len(points) == 0:
+def _points(points) -> np.ndarray:
+    """Points as the kernels take them: a C-contiguous float (N, 2) array (None: empty)."""
+    if points is None:
         return np.zeros((0, 2))
-    p = np.asarray(points, dtype=float).reshape(-1, 2)
-    p = p[np.isfinite(p).all(axis=1)]
-    return p - xy
+    return np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
 
 
 def _ramp(x: float, lo: float, hi: float) -> float:
@@ -348,17 +344,3 @@ def _ramp(x: float, lo: float, hi: float) -> float:
     if x <= lo:
         return 0.0
     return (x - lo) / (hi - lo)
-
-
-def _neighbour_gap(rel_nb: np.ndarray, direction_rad: float, half_width_m: float,
-                   r: float) -> float:
-    """Surface-to-surface distance to the nearest neighbour ahead inside the wide corridor."""
-    if len(rel_nb) == 0:
-        return math.inf
-    c, s = math.cos(direction_rad), math.sin(direction_rad)
-    x = c * rel_nb[:, 0] + s * rel_nb[:, 1]
-    y = c * rel_nb[:, 1] - s * rel_nb[:, 0]
-    sel = (x > 0.0) & (np.abs(y) < half_width_m + r)
-    if not sel.any():
-        return math.inf
-    return float(np.min(np.hypot(x[sel], y[sel])) - 2.0 * r)

@@ -2,7 +2,8 @@
 
 Pure (no I/O, no Zenoh). ``Mcl`` is the filter an agent steps; ``LikelihoodField`` is the
 precomputed sensor model, built once per map and shareable between filters; ``motion`` and
-``resampling`` hold the motion model, low-variance resampling and KLD-sampling.
+``resampling`` hold the motion model, low-variance resampling and KLD-sampling; ``kernels`` their
+compiled inner loops.
 """
 
 from dfcoa_net.localization.likelihood_field import (
@@ -18,6 +19,7 @@ from dfcoa_net.localization.motion import (
     sample_odometry_motion,
 )
 from dfcoa_net.localization.resampling import (
+    KldSampler,
     kld_bin_keys,
     kld_bound,
     kld_sample_count,
@@ -26,6 +28,7 @@ from dfcoa_net.localization.resampling import (
 )
 
 __all__ = [
+    "KldSampler",
     "LikelihoodField",
     "LikelihoodWorkspace",
     "Mcl",

@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from dfcoa_net.config import LidarConfig, MclConfig
+from dfcoa_net.localization import kernels
 from dfcoa_net.maps import OccupancyGrid
 
 
@@ -57,19 +58,17 @@ class LikelihoodWorkspace:
         self._beams = -1
 
     def views(self, m: int, b: int) -> tuple[np.ndarray, ...]:
-        """For m <= chunk rows and b beams: A (2m, 3), G (2m, b) float32, I (2m, b) int32,
-        V (m, b) float32 and ones (b,) float32, all views of cached buffers."""
+        """For m <= chunk rows and b beams: A (2m, 3), G (2m, b) and V (m, b) float32 and
+        ones (b,) float32, all views of cached buffers."""
         if b > self._beams:
             c = self.chunk_particles
             self._a = np.empty((2 * c, 3), dtype=np.float32)
             self._g = np.empty(2 * c * b, dtype=np.float32)
-            self._i = np.empty(2 * c * b, dtype=np.int32)
             self._v = np.empty(c * b, dtype=np.float32)
             self._ones = np.ones(b, dtype=np.float32)
             self._beams = b
         return (self._a[: 2 * m], self._g[: 2 * m * b].reshape(2 * m, b),
-                self._i[: 2 * m * b].reshape(2 * m, b), self._v[: m * b].reshape(m, b),
-                self._ones[:b])
+                self._v[: m * b].reshape(m, b), self._ones[:b])
 
 
 class LikelihoodField:
@@ -176,39 +175,24 @@ class LikelihoodField:
         ``beam_xy_m`` (b, 2) are the valid beams' end points in the robot frame (sensor at the
         robot centre). Per chunk of particles: one float32 matrix product rotates and translates
         every end point straight into padded-cell units (rows [c, -s, x] and [s, c, y] times
-        columns [bx, by, 1]), then one clip into the padded table, one truncation to int32, the
-        flat index, one ``np.take`` and one row sum (as a matrix-vector product).
+        columns [bx, by, 1]), a compiled loop clips each into the padded table, truncates it to
+        its cell and looks the cell up, and one row sum (a matrix-vector product) adds the beams.
+        The two products stay with BLAS so the float32 sums are the ones the filter always had.
         """
-        poses = np.asarray(poses, dtype=float)
-        beams = np.asarray(beam_xy_m, dtype=float).reshape(-1, 2)
+        poses = np.ascontiguousarray(poses, dtype=float)
+        beams = np.ascontiguousarray(beam_xy_m, dtype=float).reshape(-1, 2)
         n, b = poses.shape[0], beams.shape[0]
         out = np.zeros(n)
         if n == 0 or b == 0:
             return out
         ws = workspace if workspace is not None else LikelihoodWorkspace()
-        m_beams = np.ones((3, b), dtype=np.float32)
-        m_beams[0] = beams[:, 0] * self._inv_res
-        m_beams[1] = beams[:, 1] * self._inv_res
-        c = np.cos(poses[:, 2])
-        s = np.sin(poses[:, 2])
-        px = poses[:, 0] * self._inv_res + self._off_x
-        py = poses[:, 1] * self._inv_res + self._off_y
-        cols = self._cols_p
+        m_beams = kernels.beam_matrix(beams, self._inv_res)
         for lo in range(0, n, ws.chunk_particles):
             hi = min(n, lo + ws.chunk_particles)
             m = hi - lo
-            a, g, idx, vals, ones = ws.views(m, b)
-            a[:m, 0], a[:m, 1], a[:m, 2] = c[lo:hi], -s[lo:hi], px[lo:hi]
-            a[m:, 0], a[m:, 1], a[m:, 2] = s[lo:hi], c[lo:hi], py[lo:hi]
+            a, g, vals, ones = ws.views(m, b)
+            kernels.pose_rows(poses, lo, hi, self._inv_res, self._off_x, self._off_y, a)
             np.matmul(a, m_beams, out=g)  # rows 0..m-1: x, rows m..2m-1: y (padded cells)
-            # After clipping every coordinate is >= 0, so truncation equals floor; the padding
-            # ring catches everything that left the map.
-            np.clip(g[:m], 0.0, cols - 1, out=g[:m])
-            np.clip(g[m:], 0.0, self._rows_p - 1, out=g[m:])
-            np.copyto(idx, g, casting="unsafe")
-            flat = idx[m:]
-            np.multiply(flat, cols, out=flat)
-            np.add(flat, idx[:m], out=flat)
-            np.take(self._flat, flat, out=vals, mode="clip")
+            kernels.cell_values(g, m, self._cols_p, self._rows_p, self._flat, vals)
             out[lo:hi] = vals @ ones
         return out

@@ -3,7 +3,8 @@ semantics; DESIGN.md section 6 "MCL").
 
 Owns ``Mcl`` (the particle filter an agent steps once per sensor frame), ``MclEstimate`` (what a
 step reports) and ``weighted_pose_stats`` (weighted mean with a circular mean for theta, and the
-weighted covariance with wrapped heading deviations).
+weighted covariance with wrapped heading deviations). The per-particle loops are compiled
+(``kernels.py``).
 
 One step, as MATLAB and ROS AMCL do it:
 1. The first step after construction or ``reset`` anchors the odometry and weighs the initial
@@ -25,11 +26,13 @@ filter itself ran.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from dfcoa_net.config import LidarConfig, MclConfig
+from dfcoa_net.localization import kernels
 from dfcoa_net.localization.likelihood_field import (
     LikelihoodField,
     LikelihoodWorkspace,
@@ -37,7 +40,7 @@ from dfcoa_net.localization.likelihood_field import (
 )
 from dfcoa_net.localization.motion import apply_odometry_increment, sample_odometry_motion
 from dfcoa_net.localization.resampling import (
-    kld_sample_count,
+    KldSampler,
     kld_z_quantile,
     low_variance_resample,
 )
@@ -56,15 +59,8 @@ class MclEstimate:
 def weighted_pose_stats(particles: np.ndarray, weights: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray]:
     """Weighted mean pose (circular mean for theta) and weighted covariance (3, 3)."""
-    p = np.asarray(particles, dtype=float)
-    w = np.asarray(weights, dtype=float)
-    w = w / w.sum()
-    theta = float(np.arctan2(w @ np.sin(p[:, 2]), w @ np.cos(p[:, 2])))
-    mean = np.array([w @ p[:, 0], w @ p[:, 1], theta])
-    d = p - mean
-    d[:, 2] = wrap_angle(d[:, 2])
-    cov = (d * w[:, None]).T @ d
-    return mean, 0.5 * (cov + cov.T)
+    return kernels.pose_stats(np.ascontiguousarray(particles, dtype=float),
+                              np.ascontiguousarray(weights, dtype=float))
 
 
 def _as_cov(cov, what: str) -> np.ndarray:
@@ -81,7 +77,7 @@ def _as_cov(cov, what: str) -> np.ndarray:
 
 def _as_pose(pose, what: str) -> np.ndarray:
     p = np.asarray(pose, dtype=float).reshape(-1)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
+    if p.shape != (3,) or not all(map(math.isfinite, p.tolist())):
         raise ValueError(f"{what} must be a finite (3,) [x, y, theta]")
     return p
 
@@ -118,7 +114,9 @@ class Mcl:
         self.lidar = lidar
         self._rng = rng
         self._range_min_m, self._range_max_m = scan_range_limits_m(cfg, lidar)
-        self._z = kld_z_quantile(cfg.kld_z)
+        self._kld = KldSampler(n_min=cfg.particle_min, n_max=cfg.particle_max,
+                               epsilon=cfg.kld_epsilon, z=kld_z_quantile(cfg.kld_z),
+                               bin_m=cfg.kld_bin_m, bin_rad=cfg.kld_bin_rad)
         self._thresholds = tuple(float(t) for t in cfg.update_thresholds)
         self._workspace = LikelihoodWorkspace()
         self._beam_key: tuple | None = None
@@ -185,20 +183,18 @@ class Mcl:
 
         beams = self.beam_endpoints(ranges_m, angle_min_rad, angle_increment_rad)
         if len(beams):
-            self._logw += self.field.log_likelihood(self._particles, beams, self._workspace)
-        self._logw -= self._logw.max()  # keeps the running log-weights near 0
-        w = np.exp(self._logw)
-        self._est_pose, self._est_cov = weighted_pose_stats(self._particles, w)
+            ll = self.field.log_likelihood(self._particles, beams, self._workspace)
+            w = kernels.add_log_weights(self._logw, ll)  # logw near 0 at its maximum
+        else:
+            w = kernels.shift_log_weights(self._logw)
+        self._est_pose, self._est_cov = kernels.pose_stats(self._particles, w)
         self._updates += 1
         if self._updates % self.cfg.resampling_interval == 0:
             self._resample(w)
         return MclEstimate(self._est_pose.copy(), self._est_cov.copy(), self.n_particles, True)
 
     def _resample(self, w: np.ndarray) -> None:
-        cfg = self.cfg
-        n = kld_sample_count(self._particles, w, self._rng, n_min=cfg.particle_min,
-                             n_max=cfg.particle_max, epsilon=cfg.kld_epsilon, z=self._z,
-                             bin_m=cfg.kld_bin_m, bin_rad=cfg.kld_bin_rad)
+        n = self._kld.count(self._particles, w, self._rng)
         idx = low_variance_resample(w, n, self._rng)
         self._particles = self._particles[idx]
         self._logw = np.zeros(n)
@@ -206,7 +202,9 @@ class Mcl:
     def beam_endpoints(self, ranges_m, angle_min_rad: float, angle_increment_rad: float
                         ) -> np.ndarray:
         """(b, 2) robot-frame end points of the valid beams among ``num_beams`` subsampled."""
-        r_all = np.asarray(ranges_m).reshape(-1)
+        r_all = np.ascontiguousarray(ranges_m).reshape(-1)
+        if r_all.dtype not in (np.float32, np.float64):
+            r_all = r_all.astype(float)
         key = (r_all.shape[0], float(angle_min_rad), float(angle_increment_rad))
         if key != self._beam_key:
             # Evenly spaced over the whole scan (i*n//k), so a 360-degree scan keeps its
@@ -216,7 +214,5 @@ class Mcl:
             ang = angle_min_rad + angle_increment_rad * self._beam_idx
             self._beam_cos, self._beam_sin = np.cos(ang), np.sin(ang)
             self._beam_key = key
-        r = r_all[self._beam_idx].astype(float)
-        with np.errstate(invalid="ignore"):
-            ok = np.isfinite(r) & (r >= self._range_min_m) & (r <= self._range_max_m)
-        return np.stack([r[ok] * self._beam_cos[ok], r[ok] * self._beam_sin[ok]], axis=1)
+        return kernels.beam_points(r_all, self._beam_idx, self._beam_cos, self._beam_sin,
+                                   self._range_min_m, self._range_max_m)

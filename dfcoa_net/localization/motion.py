@@ -20,16 +20,17 @@ import math
 
 import numpy as np
 
-from dfcoa_net.state import wrap_angle, wrap_angle_scalar
+from dfcoa_net.localization import kernels
+from dfcoa_net.state import wrap_angle_scalar
 
 
 def apply_odometry_increment(pose, odom_prev, odom) -> np.ndarray:
     """``pose`` (3,) moved by the odometry increment ``odom_prev`` -> ``odom`` (both (3,), odom
     frame): the increment is expressed in the robot frame at ``odom_prev`` and composed onto
     ``pose``; the heading is wrapped to (-pi, pi]. Returns a new (3,) array."""
-    x, y, th = (float(v) for v in pose)
-    x0, y0, t0 = (float(v) for v in odom_prev)
-    x1, y1, t1 = (float(v) for v in odom)
+    x, y, th = map(float, pose)
+    x0, y0, t0 = map(float, odom_prev)
+    x1, y1, t1 = map(float, odom)
     c0, s0 = math.cos(t0), math.sin(t0)
     dx, dy = x1 - x0, y1 - y0
     fx, fy = c0 * dx + s0 * dy, -s0 * dx + c0 * dy  # increment in the robot frame at odom_prev
@@ -43,8 +44,8 @@ def odometry_deltas(prev_pose: np.ndarray, pose: np.ndarray,
 
     ``min_translation_m`` is AMCL's cut-off under which rot1 = 0.
     """
-    x0, y0, t0 = (float(v) for v in prev_pose)
-    x1, y1, t1 = (float(v) for v in pose)
+    x0, y0, t0 = map(float, prev_pose)
+    x1, y1, t1 = map(float, pose)
     trans = math.hypot(x1 - x0, y1 - y0)
     rot1 = (wrap_angle_scalar(math.atan2(y1 - y0, x1 - x0) - t0)
             if trans >= min_translation_m else 0.0)
@@ -77,17 +78,8 @@ def sample_odometry_motion(
     Each particle draws its own (rot1, trans, rot2) and applies them in its own heading, so the
     set spreads the way odometry error spreads.
     """
-    particles = np.asarray(particles, dtype=float)
+    particles = np.ascontiguousarray(particles, dtype=float)
     rot1, trans, rot2 = odometry_deltas(prev_odom, odom, min_translation_m)
     sd_rot1, sd_trans, sd_rot2 = odometry_noise_std(rot1, trans, rot2, alphas)
-    n = particles.shape[0]
-    z = rng.standard_normal((3, n))
-    rot1_hat = rot1 - sd_rot1 * z[0]
-    trans_hat = trans - sd_trans * z[1]
-    rot2_hat = rot2 - sd_rot2 * z[2]
-    heading = particles[:, 2] + rot1_hat
-    out = np.empty_like(particles)
-    out[:, 0] = particles[:, 0] + trans_hat * np.cos(heading)
-    out[:, 1] = particles[:, 1] + trans_hat * np.sin(heading)
-    out[:, 2] = wrap_angle(heading + rot2_hat)
-    return out
+    z = rng.standard_normal((3, particles.shape[0]))
+    return kernels.move_particles(particles, z, rot1, trans, rot2, sd_rot1, sd_trans, sd_rot2)

@@ -3,16 +3,16 @@
 Thrun et al. table 4.4; Fox, "Adapting the sample size in particle filters through
 KLD-sampling", IJRR 2003).
 
-Owns ``low_variance_resample``, the KLD bound ``kld_bound`` and ``kld_sample_count``, which picks
-how many particles the next set needs.
+Owns ``low_variance_resample``, the KLD bound ``kld_bound`` and ``KldSampler`` /
+``kld_sample_count``, which pick how many particles the next set needs (their loops are in
+``kernels.py``).
 
 KLD-sampling, made vectorised: Fox draws particles one by one from the weighted set, counts the
 histogram bins k they fall into, and stops at the first n with ``n >= n_chi(k)`` (and
-``n >= n_min``). Here a block of i.i.d. draws is taken at once; the number of distinct bins in
-every prefix comes from a first-occurrence table and one cumulative sum, so the first prefix
-satisfying the test is found without a Python loop (blocks grow x4 until one suffices or
-``n_max`` is reached). The set itself is then drawn by low-variance resampling with that count,
-which has lower variance than keeping the i.i.d. draws.
+``n >= n_min``). Here a block of i.i.d. draws is taken at once and one compiled pass counts the
+distinct bins of every prefix and finds the first prefix satisfying the test (blocks grow x4
+until one suffices or ``n_max`` is reached). The set itself is then drawn by low-variance
+resampling with that count, which has lower variance than keeping the i.i.d. draws.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import ndtri
 
-from dfcoa_net.state import wrap_angle
+from dfcoa_net.localization import kernels
 
 _KEY_BITS = 21  # bits per axis in a bin key: +-2^20 bins of 0.2 m is +-200 km
 
@@ -52,27 +52,62 @@ def low_variance_resample(weights: np.ndarray, n: int, rng: np.random.Generator)
     """Indices of ``n`` draws by systematic resampling: one uniform offset, n evenly spaced
     pointers into the cumulative weights. Particle i is drawn floor(n w_i) or ceil(n w_i) times.
     """
-    w = np.asarray(weights, dtype=float)
-    cum = np.cumsum(w)
+    cum = kernels.cumulative(np.ascontiguousarray(weights, dtype=float))
     total = cum[-1]
     if not (total > 0 and np.isfinite(total)):
         raise ValueError("weights must have a positive finite sum")
-    pointers = (rng.random() + np.arange(n)) * (total / n)
-    idx = np.searchsorted(cum, pointers, side="right")
-    return np.minimum(idx, len(w) - 1)  # guards pointers hitting total by rounding
+    return kernels.systematic_indices(cum, int(n), rng.random())
 
 
 def kld_bin_keys(particles: np.ndarray, bin_m: float, bin_rad: float) -> np.ndarray:
     """One int64 key per particle naming its (x, y, theta) histogram bin."""
-    p = np.asarray(particles, dtype=float)
-    half, top = float(1 << (_KEY_BITS - 1)), float((1 << _KEY_BITS) - 1)
+    return kernels.bin_keys(np.ascontiguousarray(particles, dtype=float), float(bin_m),
+                            float(bin_rad), _KEY_BITS)
 
-    def field(v: np.ndarray) -> np.ndarray:  # clipped, so a runaway particle cannot overflow
-        return np.clip(np.floor(v) + half, 0.0, top).astype(np.int64)
 
-    bx, by = field(p[:, 0] / bin_m), field(p[:, 1] / bin_m)
-    bt = field(wrap_angle(p[:, 2]) / bin_rad)
-    return (bx << (2 * _KEY_BITS)) | (by << _KEY_BITS) | bt
+class KldSampler:
+    """KLD-sampling's particle count (module docstring) for fixed limits and bins.
+
+    Holds the bound n_chi(k) (at least ``n_min``) tabulated once per occupied-bin count k, so a
+    resampling step only draws and counts. ``z`` is the normal quantile (``kld_z_quantile``),
+    not the confidence probability.
+    """
+
+    def __init__(self, *, n_min: int, n_max: int, epsilon: float, z: float, bin_m: float,
+                 bin_rad: float) -> None:
+        self.n_min, self.n_max = int(n_min), int(n_max)
+        self.epsilon, self.z = float(epsilon), float(z)
+        self.bin_m, self.bin_rad = float(bin_m), float(bin_rad)
+        self._need_of_k = self._bound_table(self.n_max)
+
+    def _bound_table(self, k_max: int) -> np.ndarray:
+        return np.maximum(kld_bound(np.arange(k_max + 1), self.epsilon, self.z), self.n_min)
+
+    def count(self, particles: np.ndarray, weights: np.ndarray, rng: np.random.Generator) -> int:
+        """Particle count for the next set, in [n_min, n_max]."""
+        if self.n_min >= self.n_max:
+            return self.n_max
+        w = np.ascontiguousarray(weights, dtype=float)
+        mass = kernels.bin_masses(kld_bin_keys(particles, self.bin_m, self.bin_rad), w)
+        n_bins = len(mass)
+        if n_bins >= len(self._need_of_k):  # k can never exceed the bins the source set has
+            self._need_of_k = self._bound_table(n_bins)
+        # Only the bin of each draw matters, so draw bins from their weight masses. A block of
+        # m i.i.d. draws = multinomial counts in a uniformly random order (much cheaper than m
+        # binary searches).
+        bins = np.arange(n_bins)
+        drawn = np.empty(0, dtype=np.int64)
+        block = min(self.n_max, max(2 * self.n_min, 2 * len(w)))
+        while True:
+            extra = rng.permutation(np.repeat(bins, rng.multinomial(block - len(drawn), mass)))
+            drawn = np.concatenate([drawn, extra]) if len(drawn) else extra
+            m = len(drawn)
+            enough = kernels.kld_stop(drawn, n_bins, self._need_of_k)
+            if enough:
+                return int(min(enough, self.n_max))
+            if m >= self.n_max:
+                return self.n_max
+            block = min(self.n_max, 4 * m)
 
 
 def kld_sample_count(
@@ -89,36 +124,8 @@ def kld_sample_count(
 ) -> int:
     """Particle count for the next set, in [n_min, n_max], by KLD-sampling (module docstring).
 
-    ``z`` is the normal quantile (``kld_z_quantile``), not the confidence probability.
+    ``z`` is the normal quantile (``kld_z_quantile``), not the confidence probability. A filter
+    keeps a ``KldSampler`` instead, which tabulates the bound once.
     """
-    if n_min >= n_max:
-        return int(n_max)
-    w = np.asarray(weights, dtype=float)
-    _, labels = np.unique(kld_bin_keys(particles, bin_m, bin_rad), return_inverse=True)
-    n_bins = int(labels.max()) + 1
-    # Only the bin of each draw matters, so draw bins from their weight masses. A block of m
-    # i.i.d. draws = multinomial counts in a uniformly random order (much cheaper than m
-    # binary searches).
-    mass = np.bincount(labels, weights=w, minlength=n_bins)
-    mass /= mass.sum()
-    # k can never exceed the bins the source set occupies: tabulate the bound once per k
-    need_of_k = np.maximum(kld_bound(np.arange(n_bins + 1), epsilon, z), n_min)
-    bins = np.arange(n_bins)
-    drawn = np.empty(0, dtype=np.int64)
-    block = min(n_max, max(2 * n_min, 2 * len(w)))
-    while True:
-        extra = rng.permutation(np.repeat(bins, rng.multinomial(block - len(drawn), mass)))
-        drawn = np.concatenate([drawn, extra])
-        m = len(drawn)
-        # first[j] = index of the first draw landing in bin j (m if none)
-        first = np.full(n_bins, m, dtype=np.int64)
-        np.minimum.at(first, drawn, np.arange(m))
-        new_bin = np.zeros(m, dtype=np.int64)
-        new_bin[first[first < m]] = 1
-        k = np.cumsum(new_bin)  # k[i] = occupied bins after draws 0..i
-        ok = np.flatnonzero(np.arange(1, m + 1) >= need_of_k[k])
-        if ok.size:
-            return int(min(ok[0] + 1, n_max))
-        if m >= n_max:
-            return int(n_max)
-        block = min(n_max, 4 * m)
+    return KldSampler(n_min=n_min, n_max=n_max, epsilon=epsilon, z=z, bin_m=bin_m,
+                      bin_rad=bin_rad).count(particles, weights, rng)

@@ -71,6 +71,11 @@ def all_status(fleet: str) -> str:
     return f"{_base(fleet)}/ugv/*/status"
 
 
+def events(fleet: str) -> str:
+    """Faults started and ended, processes seen going down and up (``messages.Event``)."""
+    return f"{_base(fleet)}/events"
+
+
 def everything(fleet: str) -> str:
     """The recorder's subscription: every topic of the fleet."""
     return f"{_base(fleet)}/**"

@@ -47,10 +47,10 @@ __all__ = [
     "Limits", "Plan", "decode", "decode_clock", "decode_cmd", "decode_sensors", "decode_status",
     "decode_truth", "decode_vl_plan", "decode_vl_state", "encode", "encode_clock", "encode_cmd",
     "encode_sensors", "encode_status", "encode_truth", "encode_vl_plan", "encode_vl_state",
-    "unpack_limits",
+    "Event", "EVENT_PHASES", "decode_event", "encode_event", "unpack_limits",
 ]
 
-KINDS = ("clock", "vl_state", "vl_plan", "sensors", "cmd", "status", "truth")
+KINDS = ("clock", "vl_state", "vl_plan", "sensors", "cmd", "status", "truth", "event")
 # the agent's modes (DESIGN.md section 6; dfcoa_net.agent.MODES, checked equal by a test).
 # Kept here so decoding does not import the agent's whole control stack.
 MODES = ("formation", "avoid", "safe_stop", "no_leader", "lost")
@@ -88,6 +88,26 @@ class Plan:
     expanded: int
     length_m: float
     seconds: float
+
+
+EVENT_PHASES = ("start", "end", "down", "up", "takeover", "restart")
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happened to the fleet (``events``): a fault's start or end (source
+    "supervisor"), a process seen going down or up (source "world"), a standby leader taking
+    over. ``tick``/``t_s``: the simulated time the source held; ``wall_s``: its Unix time (one
+    host's clock, so delays between two sources on one host are valid)."""
+
+    source: str
+    what: str  # a fault kind (kill, delay, ...) or "presence"
+    target: str
+    phase: str
+    tick: int
+    t_s: float
+    wall_s: float
+    text: str = ""
 
 
 # --------------------------------------------------------------------------- wire models
@@ -177,8 +197,22 @@ class TruthMsg(_Ticked):
     deadline_misses: Int
 
 
+Word = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,32}$")]
+
+
+class EventMsg(_Ticked):
+    source: Word
+    what: Word
+    target: Word
+    phase: Literal[EVENT_PHASES]
+    t_s: NonNeg
+    wall_s: NonNeg
+    text: Annotated[str, Field(max_length=200)]
+
+
 MODELS: dict[str, type[_Msg]] = dict(zip(KINDS, (
-    ClockMsg, VLStateMsg, PlanMsg, SensorsMsg, CmdMsg, StatusMsg, TruthMsg), strict=True))
+    ClockMsg, VLStateMsg, PlanMsg, SensorsMsg, CmdMsg, StatusMsg, TruthMsg, EventMsg),
+    strict=True))
 
 
 def unpack_limits(kind: str, limits: Limits = DEFAULT_LIMITS) -> UnpackLimits:
@@ -189,12 +223,14 @@ def unpack_limits(kind: str, limits: Limits = DEFAULT_LIMITS) -> UnpackLimits:
             "sensors": (4 * L.max_beams, 24, 16), "cmd": (),
             "status": (24, 72, 16 * L.max_neighbours),
             "truth": (24 * L.max_agents, 16 * L.max_agents, L.max_agents,
-                      8 * L.max_agents)}[kind]
+                      8 * L.max_agents), "event": ()}[kind]
     n_fields = len(MODELS[kind].model_fields)
     n_list = max(2, L.max_agents) if kind == "truth" else 2
     overhead = 64 * n_fields + (16 * L.max_agents if kind == "truth" else 0)
-    return UnpackLimits(max_buffer_size=sum(bins) + overhead + 256, max_bin_len=max(bins or (0,)),
-                        max_str_len=32, max_array_len=n_list, max_map_len=max(n_fields, 3))
+    max_str = 200 if kind == "event" else 32
+    return UnpackLimits(max_buffer_size=sum(bins) + overhead + 256 + 4 * max_str,
+                        max_bin_len=max(bins or (0,)), max_str_len=max_str,
+                        max_array_len=n_list, max_map_len=max(n_fields, 3))
 
 
 # --------------------------------------------------------------------------- encoding
@@ -252,11 +288,18 @@ def encode_truth(m: TruthFrame) -> bytes:
                  deadline_misses=int(m.deadline_misses))
 
 
+def encode_event(e: Event) -> bytes:
+    return _pack("event", tick=int(e.tick), source=str(e.source), what=str(e.what),
+                 target=str(e.target), phase=str(e.phase), t_s=float(e.t_s),
+                 wall_s=float(e.wall_s), text=str(e.text)[:200])
+
+
 _ENCODERS: dict[type, Callable[..., bytes]] = {
     VLState: encode_vl_state, SensorFrame: encode_sensors, Command: encode_cmd,
     AgentStatus: encode_status, TruthFrame: encode_truth,
     Clock: lambda c: encode_clock(c.tick, c.sim_time_s),
     Plan: lambda p: encode_vl_plan(p.waypoints, p.expanded, p.length_m, p.seconds),
+    Event: encode_event,
 }
 
 
@@ -344,7 +387,7 @@ def _truth(m: TruthMsg, L: Limits, _expect) -> TruthFrame:
                       lat, int(m.deadline_misses))
 
 
-_BUILDERS = dict(zip(KINDS[1:], (_vl_state, _plan, _sensors, _cmd, _status, _truth),
+_BUILDERS = dict(zip(KINDS[1:-1], (_vl_state, _plan, _sensors, _cmd, _status, _truth),
                      strict=True))
 
 
@@ -363,6 +406,8 @@ def decode(kind: str, data: bytes, limits: Limits = DEFAULT_LIMITS, *,
             raise schema_error(kind, exc) from None
         if kind == "clock":
             return Clock(m.tick, m.sim_time_s)
+        if kind == "event":
+            return Event(m.source, m.what, m.target, m.phase, m.tick, m.t_s, m.wall_s, m.text)
         return _BUILDERS[kind](m, limits, agent_id)
     except DecodeError:
         raise
@@ -399,3 +444,7 @@ def decode_status(data: bytes, limits: Limits = DEFAULT_LIMITS,
 
 def decode_truth(data: bytes, limits: Limits = DEFAULT_LIMITS) -> TruthFrame:
     return decode("truth", data, limits)
+
+
+def decode_event(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Event:
+    return decode("event", data, limits)

@@ -117,17 +117,38 @@ class FleetSession:
         return sub
 
     def leave_with_world(self, stop: threading.Event) -> None:
-        """Set ``stop`` once the world's token has come and gone: the mission is over."""
-        seen = threading.Event()
+        """Set ``stop`` when the mission is over: the world declared its ``done`` token, or
+        its token has been gone for ``NetworkConfig.world_gone_s`` (it was killed, or this
+        process is cut off for good). A token lost for less (a partition, a freeze, a
+        reconnect) is not the end."""
+        gone = threading.Event()
+        back = threading.Event()
 
-        def on_alive(role: str, _ident: str, up: bool) -> None:
-            if role == "world":
-                if up:
-                    seen.set()
-                elif seen.is_set():
-                    stop.set()
+        def on_alive(role: str, ident: str, up: bool) -> None:
+            if role != "world":
+                return
+            if ident == "done" and up:
+                stop.set()
+            elif ident == "0" and not up:
+                back.clear()
+                gone.set()
+            elif ident == "0" and up:
+                gone.clear()
+                back.set()
 
+        def watchdog() -> None:
+            while not stop.is_set():
+                if gone.wait(0.5) and not back.wait(self.net.world_gone_s):
+                    if gone.is_set() and not stop.is_set():
+                        print("warning: the world has gone and did not come back", flush=True)
+                        stop.set()
+
+        threading.Thread(target=watchdog, name="world-watchdog", daemon=True).start()
         self.watch_alive(on_alive)
+
+    def declare_done(self):
+        """The world's last word: the mission is over (see ``leave_with_world``)."""
+        return self.declare_alive("world", "done")
 
     def close(self) -> bool:
         """Undeclare everything and close the session; False when zenoh did not finish in

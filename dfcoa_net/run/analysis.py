@@ -61,4 +61,9 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
     # wall-clock figures stay out of metrics.json (same seed => same bytes); see timing.json
     m["planner"] = {"method": scenario.leader.planner.method,
                     **{k: v for k, v in rec.plan_stats.items() if k != "seconds"}}
+    if window is None and any(e["source"] == "supervisor" for e in rec.events):
+        from dfcoa_net.run.fault_analysis import fault_table
+
+        # wall-clock delays (detection, takeover) make a faulted run's metrics.json vary
+        m["faults"] = fault_table(rec, scenario, grid, series, collisions_per_tick(rec))
     return m, series

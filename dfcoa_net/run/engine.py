@@ -92,6 +92,11 @@ def make_world(setup: Setup) -> WorldSim:
 
 
 def make_agent(setup: Setup, agent_id: int, likelihood_field=None) -> AgentCore:
+    from dfcoa_net.agent import warmup
+
+    # compile (or load from numba's cache) the pipeline's kernels now, before the agent process
+    # declares itself alive, so no tick pays for compilation
+    warmup()
     i = agent_id - 1
     return AgentCore(agent_id, setup.scenario, setup.grid, setup.offsets[i], setup.poses0[i],
                      agent_rng(setup.seed, agent_id), likelihood_field=likelihood_field)

@@ -30,7 +30,7 @@ from dfcoa_net.run.rundir import write_outputs
 class Collector:
     """Per-tick store of decoded messages; ``recording()`` assembles the complete ticks."""
 
-    KINDS = ("truth", "vl_state", "cmd", "status")
+    KINDS = ("truth", "vl_state", "cmd", "status", "event")
 
     def __init__(self, n_agents: int):
         self.n = n_agents
@@ -39,11 +39,17 @@ class Collector:
         self.vl: dict[int, object] = {}
         self.cmds: dict[int, dict[int, object]] = {}
         self.status: dict[int, dict[int, object]] = {}
+        self.events: list = []
 
     def add(self, kind: str, msg) -> bool:
         """Store a message; the first one per (kind, tick, agent) wins, so a replayed old
         message changes nothing. False when it was such a repeat."""
         with self.lock:
+            if kind == "event":
+                if msg in self.events:
+                    return False
+                self.events.append(msg)
+                return True
             if kind == "truth":
                 store, key = self.truth, msg.tick
             elif kind == "vl_state":
@@ -58,15 +64,20 @@ class Collector:
 
     def recording(self, rec: Recording) -> Recording:
         with self.lock:
-            ticks = sorted(t for t in self.truth if t in self.vl)
-            for k in ticks:
+            first_vl = min(self.vl, default=None)
+            vl = None
+            for k in sorted(t for t in self.truth if first_vl is not None and t >= first_vl):
+                # a tick without VL(k) (the leader cut off, or taken over) holds the last one
+                vl = self.vl.get(k, vl)
                 tr = self.truth[k]
                 cmds = np.zeros((self.n, 2))
                 for i, c in self.cmds.get(k, {}).items():
                     cmds[i - 1] = (c.v_mps, c.w_radps)
-                rec.append(k * rec.dt_s, tr.poses, tr.twists, tr.alive, self.vl[k],
+                rec.append(k * rec.dt_s, tr.poses, tr.twists, tr.alive, vl,
                            self.status.get(k, {}), cmds, tr.collisions, tr.latency_ms,
                            tr.deadline_misses)
+            rec.events = [dict(vars(e)) for e in sorted(self.events,
+                                                        key=lambda e: (e.wall_s, e.tick))]
         return rec.finish(MODES)
 
 
@@ -124,7 +135,8 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Ne
 def kind_of(key: str, fleet: str) -> str | None:
     """The message kind a key expression of this fleet carries (None: not one of ours)."""
     fixed = {keys.clock(fleet): "clock", keys.truth(fleet): "truth",
-             keys.vl_state(fleet): "vl_state", keys.vl_plan(fleet): "vl_plan"}
+             keys.vl_state(fleet): "vl_state", keys.vl_plan(fleet): "vl_plan",
+             keys.events(fleet): "event"}
     if key in fixed:
         return fixed[key]
     agent = keys.parse_agent_id(key, fleet)

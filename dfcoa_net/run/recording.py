@@ -49,6 +49,8 @@ class Recording:
     collisions: list = field(default_factory=list)  # (tick, agent index, kind)
     mode_names: tuple[str, ...] = ()
     interrupted: bool = False  # the run was stopped (Ctrl-C) before its end
+    # faults started and ended, processes seen going down and up: ``messages.Event`` fields
+    events: list = field(default_factory=list)
 
     @classmethod
     def empty(cls, scenario, n_agents: int, seed: int, offsets, plan: WorldPlan, run_mode: str):
@@ -110,7 +112,7 @@ class Recording:
                 "seed": self.seed, "run_mode": self.run_mode, "dt_s": self.dt_s,
                 "plan_stats": self.plan_stats, "mode_names": list(self.mode_names),
                 "collisions": [list(c) for c in self.collisions],
-                "interrupted": self.interrupted}
+                "interrupted": self.interrupted, "events": list(self.events)}
         arrays = {k: getattr(self, k) for k in self._ARRAYS}
         tmp = Path(path).with_suffix(".tmp.npz")
         np.savez_compressed(tmp, meta=np.array(json.dumps(meta)), **arrays)
@@ -129,4 +131,5 @@ class Recording:
         rec.mode_names = tuple(meta["mode_names"])
         rec.collisions = [tuple(c) for c in meta["collisions"]]
         rec.interrupted = bool(meta.get("interrupted", False))
+        rec.events = list(meta.get("events", []))
         return rec

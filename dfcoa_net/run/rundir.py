@@ -51,7 +51,10 @@ def write_outputs(rec: Recording, grid: OccupancyGrid, scenario: Scenario, run_d
     """metrics.json, report.md and plots/ from a recording; returns the metrics."""
     metrics, series = run_metrics(rec, grid, scenario, invalid_messages=invalid_messages)
     write_atomic(run_dir / "metrics.json", json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-    write_atomic(run_dir / "report.md", render_markdown(metrics))
+    from dfcoa_net.run.fault_analysis import fault_markdown
+
+    write_atomic(run_dir / "report.md", render_markdown(
+        metrics, [fault_markdown(metrics["faults"])] if metrics.get("faults") else None))
     if plots:
         from dfcoa_net.run.plots import write_plots
 

@@ -5,7 +5,10 @@ recorder, the leader, N agents and the world, each as its own process with its l
 ``RUN_DIR/logs/<name>.log``. The world waits for every liveliness token before tick 0 and exits
 when the mission ends; the recorder then writes the run directory. Every other process is
 stopped by its own pid (SIGINT, then SIGKILL after a timeout). A process that dies unexpectedly
-fails the run: its name and the tail of its log are reported.
+fails the run, naming it with the tail of its log, unless the restart policy
+(``SupervisorConfig``: never, or on-failure with a doubling backoff and a cap) starts it again.
+The fault schedule (``FaultRunner``) kills, freezes, restarts and cuts processes on purpose:
+those deaths are the experiment, not failures. ``--standby`` adds a hot-standby leader.
 """
 
 from __future__ import annotations
@@ -44,6 +47,9 @@ class Proc:
     log: Path
     expected_exit: bool = False  # the world ends by itself; the others are stopped
     max_rss_kb: int = 0  # the largest resident set seen while the mission ran
+    args: list[str] = field(default_factory=list)
+    faulted: bool = False  # killed by the fault schedule: not a failure
+    restarts: int = 0
 
     def sample_rss(self) -> None:
         try:
@@ -68,28 +74,44 @@ class ProcessGroup:
     procs: list[Proc] = field(default_factory=list)
 
     def start(self, name: str, args: list[str], expected_exit: bool = False) -> Proc:
+        """Start ``dfcoa-net ARGS`` as ``name``; a second start of one name (a restart) appends
+        to its log and replaces it in ``find`` (the old one stays listed in ``procs``)."""
         log = self.run_dir / "logs" / f"{name}.log"
         log.parent.mkdir(parents=True, exist_ok=True)
-        fh = log.open("w")
+        again = self.find(name) is not None
+        fh = log.open("a" if again else "w")
+        if again:
+            fh.write(f"--- started again at {time.strftime('%H:%M:%S')} ---\n")
+            fh.flush()
         popen = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", *args], stdout=fh,
                                  stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
         fh.close()  # the child holds its own descriptor
-        p = Proc(name, popen, log, expected_exit)
+        p = Proc(name, popen, log, expected_exit, args=list(args))
         self.procs.append(p)
         return p
+
+    def find(self, name: str) -> Proc | None:
+        """The newest process started as ``name``."""
+        return next((p for p in reversed(self.procs) if p.name == name), None)
+
+    def current(self) -> list[Proc]:
+        """The newest process of every name."""
+        return [p for p in self.procs if self.find(p.name) is p]
 
     def stop(self, p: Proc, timeout_s: float = 20.0) -> int | None:
         return stop_process(p.popen, timeout_s)
 
     def stop_all(self, timeout_s: float = 20.0) -> None:
         for p in reversed(self.procs):
+            if p.popen.poll() is None:
+                p.popen.send_signal(signal.SIGCONT)  # a frozen process cannot stop itself
             self.stop(p, timeout_s)
 
     def failed(self) -> Proc | None:
-        """A process that exited when it should not have, or with an error."""
-        for p in self.procs:
+        """A current process that exited when it should not have, or with an error."""
+        for p in self.current():
             rc = p.popen.poll()
-            if rc is not None and (rc != 0 or not p.expected_exit):
+            if rc is not None and not p.faulted and (rc != 0 or not p.expected_exit):
                 return p
         return None
 
@@ -141,68 +163,115 @@ def parse_only(text: str | None, n_agents: int) -> tuple[set[str], list[int]]:
     return roles, sorted(set(ids))
 
 
+@dataclass
+class UpOptions:
+    """What ``up`` runs beyond the fleet itself: the fault schedule, the restart policy, a
+    hot-standby leader."""
+
+    faults: list = field(default_factory=list)  # FaultConfig
+    policy: object = None  # SupervisorConfig
+    standby: bool = False
+    dt_s: float = 0.1
+    seed: int = 0
+
+
 def run_up(scenario_file: Path, n_agents: int, run_dir: Path, lockstep: bool, speed: float,
            fleet_name: str, echo=print, connect: str | None = None, only: str | None = None,
-           mission_timeout_s: float = 3600.0) -> tuple[int, ProcessGroup]:
+           mission_timeout_s: float = 3600.0,
+           options: UpOptions | None = None) -> tuple[int, ProcessGroup]:
     """Run the mission; returns (exit code, the fleet's processes for the caller's report).
 
     ``connect``: use that router (another host's, or one already running) instead of starting
     one; ``only``: start just these roles (see ``parse_only``).
     """
+    from dfcoa_net.config import NetworkConfig, SupervisorConfig
+    from dfcoa_net.run.fault_runner import FaultRunner
+
+    opts = options or UpOptions()
+    policy = opts.policy or SupervisorConfig()
     roles, agent_ids = parse_only(only, n_agents)
     fleet = ProcessGroup(run_dir)
     endpoint = connect or f"tcp/127.0.0.1:{free_port()}"
-    common = ["--connect", endpoint, "--fleet", fleet_name, "--scenario", str(scenario_file),
-              "--agents", str(n_agents)]
+    faults = FaultRunner(opts.faults, NetworkConfig(fleet=fleet_name), endpoint, opts.dt_s,
+                         fleet, lambda name: start(name, resume=True), echo, opts.seed)
     mode = ["--mode", "lockstep" if lockstep else "realtime"]
+    ckpt_dir = run_dir / "checkpoints"
+
+    def args_for(name: str, resume: bool) -> list[str]:
+        common = ["--connect", faults.endpoint_for(name), "--fleet", fleet_name,
+                  "--scenario", str(scenario_file), "--agents", str(n_agents), *mode]
+        if name == "recorder":
+            return ["record", *common, "--out", str(run_dir)]
+        if name.startswith("leader"):
+            return ["leader", *common, *(["--standby"] if resume or name != "leader" else [])]
+        if name == "world":
+            return ["world", *common, "--speed", str(speed)]
+        ckpt_dir.mkdir(parents=True, exist_ok=True)
+        return ["agent", "--id", name[5:], *common,
+                "--checkpoint", str(ckpt_dir / f"{name}.json"), *(["--resume"] if resume else [])]
+
+    def start(name: str, resume: bool = False) -> Proc:
+        return fleet.start(name, args_for(name, resume), expected_exit=True)
+
     try:
         if connect is None:
             router = fleet.start("router", ["router", "--listen", endpoint])
             if not wait_for_line(router.log, "ready", router.popen, 30.0):
                 echo(f"error: the router did not start\n{router.tail()}")
                 return 1, fleet
+        faults.open()
         if "recorder" in roles:
-            fleet.start("recorder", ["record", *common, *mode, "--out", str(run_dir)],
-                        expected_exit=True)
+            start("recorder")
         if "leader" in roles:
-            fleet.start("leader", ["leader", *common, *mode], expected_exit=True)
+            start("leader")
+            if opts.standby:
+                start("leader-standby")
         for i in agent_ids:
-            fleet.start(f"agent{i}", ["agent", "--id", str(i), *common, *mode],
-                        expected_exit=True)
-        world = (fleet.start("world", ["world", *common, *mode, "--speed", str(speed)],
-                             expected_exit=True) if "world" in roles else None)
+            start(f"agent{i}")
+        world = start("world") if "world" in roles else None
         echo(f"fleet '{fleet_name}' via {endpoint}: " + ", ".join(
             f"{p.name} (pid {p.popen.pid})" for p in fleet.procs))
-        workers = [p for p in fleet.procs if p.name != "router"]
         end = time.monotonic() + mission_timeout_s
         next_rss = 0.0
         # the mission ends when the world does (or, on a host without it, when every process
         # here has left after the world went away)
         while time.monotonic() < end:
+            faults.poll()
             bad = fleet.failed()
+            if bad is not None and bad is not world and policy.restart == "on-failure" and (
+                    bad.restarts < policy.restart_max):
+                backoff = policy.restart_backoff_s * 2 ** bad.restarts
+                echo(f"warning: {bad.name} (pid {bad.popen.pid}) exited with "
+                     f"{bad.popen.returncode}; restarting it in {backoff:.1f} s")
+                bad.faulted = True  # handled
+                time.sleep(backoff)
+                start(bad.name, resume=True).restarts = bad.restarts + 1
+                continue
             if bad is not None:
                 echo(f"error: {bad.name} (pid {bad.popen.pid}) exited with "
                      f"{bad.popen.returncode}\n{bad.tail()}")
                 return 1, fleet
             if world is not None and world.popen.poll() is not None:
                 break
+            workers = [p for p in fleet.current() if p.name != "router"]
             if world is None and all(p.popen.poll() is not None for p in workers):
                 return 0, fleet
             if time.monotonic() >= next_rss:
-                for p in fleet.procs:
+                for p in fleet.current():
                     p.sample_rss()
                 next_rss = time.monotonic() + 1.0
-            time.sleep(0.1)
+            time.sleep(0.02)
         else:
             echo(f"error: the mission did not end within {mission_timeout_s:.0f} s")
             return 1, fleet
-        for p in workers:  # leader and agents leave by themselves; wait, then insist
+        faults.release()
+        for p in fleet.current():  # leader and agents leave by themselves; wait, then insist
             if p.name.startswith(("agent", "leader")):
                 try:
                     p.popen.wait(timeout=30)
                 except subprocess.TimeoutExpired:
                     fleet.stop(p)
-        recorder = next((p for p in fleet.procs if p.name == "recorder"), None)
+        recorder = fleet.find("recorder")
         if recorder is not None:
             try:
                 recorder.popen.wait(timeout=120)
@@ -221,4 +290,7 @@ def run_up(scenario_file: Path, n_agents: int, run_dir: Path, lockstep: bool, sp
         echo("interrupted: stopping the fleet")
         return 130, fleet
     finally:
+        faults.release()
+        faults.close_session()  # while the router is still there to say goodbye to
         fleet.stop_all()
+        faults.close()

@@ -100,6 +100,7 @@ def example(kind: str):
         "truth": TruthFrame(7, 0.8, np.zeros((3, 3)), np.zeros((3, 2)),
                             np.array([True, True, False]), [(0, "map"), (2, "robot")],
                             np.array([0.4, np.nan, 1.2]), 1),
+        "event": M.Event("supervisor", "kill", "agent2", "start", 7, 0.7, 1.7e9, "SIGKILL"),
     }[kind]
 
 

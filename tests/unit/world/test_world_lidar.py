@@ -179,16 +179,108 @@ def test_map_ranges_match_a_fine_march_on_a_random_map() -> None:
     assert np.percentile(gap, 99.9) < grid.resolution_m
 
 
-def test_result_does_not_depend_on_the_iteration_split() -> None:
+def test_map_hits_are_exact_cell_entry_points_on_a_random_map() -> None:
+    # Just before the reported range the ray is in a free cell, just after it in a blocked one
+    # (a ray that clips a corner by less than the probe distance is the only exception).
+    grid = random_map(3)
+    poses = free_poses(grid, 6, 4)
+    model = LidarModel(grid, EXACT, 0.0)
+    r = model.true_ranges(poses, np.arange(len(poses))).ravel()
+    angles = (poses[:, 2:3] + model.beam_angles()).ravel()
+    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    origins = np.repeat(poses[:, :2], 360, axis=0)
+    fin = np.isfinite(r)
+    assert fin.mean() > 0.5
+    probe = 1e-7
+    before = grid.is_blocked_world(origins[fin] + (r[fin] - probe)[:, None] * d[fin])
+    after = grid.is_blocked_world(origins[fin] + (r[fin] + probe)[:, None] * d[fin])
+    assert not before.any()
+    assert after.mean() > 0.999
+
+
+def test_result_does_not_depend_on_the_jumps() -> None:
     grid = random_map(9)
     poses = free_poses(grid, 5, 10)
-    base = LidarModel(grid, EXACT, R_BODY).true_ranges(poses, np.arange(5))
-    for its, chunk in ((0, 4), (3, 7), (40, 16), (400, 32)):
-        other = LidarModel(grid, EXACT, R_BODY, sphere_iterations=its, walk_chunk=chunk)
-        got = other.true_ranges(poses, np.arange(5))
-        assert np.array_equal(np.isinf(got), np.isinf(base))
-        fin = np.isfinite(base)
-        assert np.allclose(got[fin], base[fin], atol=1e-6)
+    walk = LidarModel(grid, EXACT, R_BODY, jump_min_cells=math.inf)  # cell by cell only
+    base = walk.true_ranges(poses, np.arange(5))
+    assert np.isfinite(base).mean() > 0.5
+    for jump in (0.5, 1.0, 3.0, 10.0):
+        got = LidarModel(grid, EXACT, R_BODY, jump_min_cells=jump).true_ranges(poses, np.arange(5))
+        assert np.array_equal(got, base)
+
+
+def test_oblique_wall_is_exact_with_an_offset_map_origin() -> None:
+    # Cells with centres in x >= 6 (map frame) are blocked: the face is at world x = 6 + ox.
+    ox, oy = -7.3, 2.45
+    shapes = open_map(rects=[(6.0, 0.0, 30.0, 30.0)])
+    grid = OccupancyGrid(shapes.blocked, 0.1, (ox, oy))
+    model = LidarModel(grid, EXACT, R_BODY)
+    pose = np.array([[ox + 2.0, oy + 15.03, 0.2]])
+    r = model.true_ranges(pose, np.array([0]))[0]
+    ang = 0.2 + model.beam_angles()
+    facing = np.abs(ang) < 1.1  # these beams reach the face (10 m range, 30 m tall wall)
+    np.testing.assert_allclose(r[facing], 4.0 / np.cos(ang[facing]), rtol=0, atol=1e-9)
+
+
+def test_disk_is_exact_in_true_ranges() -> None:
+    model = LidarModel(open_map(), EXACT, R_BODY)
+    poses = np.array([[15.0, 15.0, 0.0], [18.0, 15.0, 1.0]])
+    r = model.true_ranges(poses, np.array([0]))[0]
+    a = model.beam_angles()
+    hit = np.abs(3.0 * np.sin(a)) < R_BODY
+    hit &= np.cos(a) > 0
+    expect = 3.0 * np.cos(a[hit]) - np.sqrt(R_BODY**2 - (3.0 * np.sin(a[hit])) ** 2)
+    np.testing.assert_allclose(r[hit], expect, rtol=0, atol=1e-12)
+    assert np.all(np.isinf(r[~hit]))
+
+
+def test_jump_landing_on_an_obstacle_corner() -> None:
+    # One blocked cell (5, 5) on a 1 m grid, a ray from the corner point (12, 12) along the
+    # diagonal towards it: the distance bound is tight here, so the jump lands on the cell's
+    # corner (6, 6), which is the entry point.
+    blocked = np.zeros((40, 40), dtype=bool)
+    blocked[5, 5] = True
+    grid = OccupancyGrid(blocked, 1.0)
+    cfg = LidarConfig(noise_std_m=0.0, num_beams=8)
+    pose = np.array([[12.0, 12.0, -0.75 * math.pi]])
+    for jump in (1.0, math.inf):
+        r = LidarModel(grid, cfg, R_BODY, jump_min_cells=jump).true_ranges(pose, np.array([0]))
+        assert r[0, forward_beam(cfg)] == pytest.approx(6.0 * math.sqrt(2.0), abs=1e-9)
+
+
+def test_sensor_off_the_map_or_in_an_obstacle_has_no_returns_but_is_seen() -> None:
+    grid = open_map(size_m=10.0, rects=[(4.0, 4.0, 6.0, 6.0)])
+    model = LidarModel(grid, EXACT, R_BODY)
+    # Robot 1 stands just off the map edge x = 0 (its disk reaches x = 0.15), robot 2 far off,
+    # robot 3 inside the box.
+    poses = np.array([[2.0, 8.0, math.pi], [-0.1, 8.0, 0.0], [-30.0, 50.0, 0.0],
+                      [5.0, 5.0, 0.0]])
+    true = model.true_ranges(poses, np.arange(4))
+    assert np.all(true[1:] == 0.0)
+    ranges = model.scan(poses, None, np.random.default_rng(0))
+    assert np.all(np.isposinf(ranges[1:]))
+    fwd = forward_beam(EXACT)
+    assert true[0, fwd] == pytest.approx(2.0 + 0.1 - R_BODY, abs=1e-12)  # the disk, not the edge
+    assert true[0, fwd + 20] == pytest.approx(2.0 / math.cos(math.radians(20)), abs=1e-9)
+
+
+def test_wall_just_inside_and_just_beyond_range_max() -> None:
+    grid = open_map(rects=[(11.92, 0, 30, 30)])  # first blocked centre 11.95: face x = 11.9
+    pose = np.array([[2.0, 15.0, 0.0]])
+    fwd = forward_beam(EXACT)
+    for range_max_m, expect in ((9.91, 9.9), (9.89, math.inf)):
+        cfg = LidarConfig(noise_std_m=0.0, range_max_m=range_max_m)
+        r = LidarModel(grid, cfg, R_BODY).true_ranges(pose, [0])[0, fwd]
+        assert r == pytest.approx(expect, abs=1e-9)
+
+
+def test_partial_field_of_view_sees_a_wall_only_in_front() -> None:
+    cfg = LidarConfig(noise_std_m=0.0, fov_rad=math.pi / 2, num_beams=90)
+    model = LidarModel(open_map(rects=[(6.0, 0, 30, 30), (0, 0, 1.0, 30)]), cfg, R_BODY)
+    pose = np.array([[3.0, 15.0, 0.0]])  # walls 3 m ahead and 2 m behind (face x = 1.0)
+    r = model.true_ranges(pose, [0])[0]
+    a = model.beam_angles()
+    np.testing.assert_allclose(r, 3.0 / np.cos(a), rtol=0, atol=1e-9)
 
 
 def test_axis_parallel_rays_and_map_edge() -> None:

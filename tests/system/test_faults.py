@@ -1,0 +1,63 @@
+"""Fault injection on the real fleet (issue 4, short versions for CI): ``dfcoa-net up --fault``.
+
+Each test runs scenario 1 in realtime mode at 3x (faults in simulated time: the supervisor
+reads the world's clock) with one fault, and checks the defences by the figures the recorder's
+fault table reports: survivors reach the goal without collisions, a killed agent is noticed,
+a frozen or restarted agent rejoins its slot, a partitioned leader sends every agent into
+``no_leader`` and back, a standby leader takes over. The supervisor starts and stops every
+process by its own pid; each wait has a timeout.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from netutil import run_cli
+
+SPEED = "3"
+
+
+def _up(tmp_path, name: str, *extra: str) -> dict:
+    out = tmp_path / name
+    up = run_cli("up", "--agents", "4", "--mode", "realtime", "--speed", SPEED, "--out",
+                 str(out), "--fleet", name, *extra, cwd=tmp_path, timeout_s=600)
+    assert up.returncode == 0, up.stdout[-4000:] + up.stderr[-2000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["collisions"] == 0 and m["goal_reached"], up.stdout[-3000:]
+    assert "## Faults" in (out / "report.md").read_text()
+    return m
+
+
+@pytest.mark.slow
+def test_kill_an_agent_the_others_go_on(tmp_path):
+    m = _up(tmp_path, "kill", "--fault", "kill:agent2@20s")
+    (f,) = m["faults"]
+    assert f["kind"] == "kill" and f["target"] == "agent2" and abs(f["start_s"] - 20.0) < 0.5
+    assert f["detected_s"] is not None and f["detected_s"] <= 0.5
+    # a kill has no end: "during" is the rest of the run, the survivors alone
+    assert f["during"]["collisions"] == 0 and f["during"]["stability_pct"] >= 95.0
+    assert f["after"] is None and m["stability_pct"] >= 95.0
+
+
+@pytest.mark.slow
+def test_freeze_an_agent_it_rejoins(tmp_path):
+    m = _up(tmp_path, "freeze", "--fault", "freeze:agent1@20s+5s")
+    (f,) = m["faults"]
+    assert f["end_s"] == pytest.approx(25.0, abs=0.5)
+    assert f["rejoin_s"] is not None and f["rejoin_s"] <= 10.0
+
+
+@pytest.mark.slow
+def test_partition_the_leader_every_agent_waits(tmp_path):
+    m = _up(tmp_path, "partition", "--fault", "partition:leader@20s+3s")
+    (f,) = m["faults"]
+    # vl_timeout 0.5 s + one tick, and the supervisor's view of the clock is a tick late at most
+    assert all(t is not None and t <= 0.5 + 0.1 + 0.1 + 1e-9 for t in f["no_leader_s"]), f
+
+
+@pytest.mark.slow
+def test_kill_the_leader_the_standby_takes_over(tmp_path):
+    m = _up(tmp_path, "standby", "--standby", "--fault", "kill:leader@20s")
+    (f,) = m["faults"]
+    assert f["takeover_s"] is not None and f["takeover_s"] <= 1.5
