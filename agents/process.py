@@ -16,7 +16,6 @@ one stop command (lockstep has no wall-clock timeouts: a slow world is not a dea
 
 from __future__ import annotations
 
-import queue
 import threading
 import time
 from pathlib import Path
@@ -94,6 +93,51 @@ def _resumed_core(setup, agent_id: int, field, saved: ckpt.Checkpoint, frame):
                      agent_rng(setup.seed, agent_id), likelihood_field=field, initial_cov=cov)
 
 
+class _Answerer:
+    """Answers each paired (sensors, VL) at once, in the zenoh thread that completed the pair:
+    a hand-over to another thread costs a wake-up on every tick's critical path. It also
+    writes the checkpoint and, from the main thread, sends the stop when sensors stop."""
+
+    def __init__(self, agent_id, core, setup, field, saved, cmd_pub, status_pub, checkpoint,
+                 every_ticks: int):
+        self.lock = threading.Lock()  # one step at a time; the pairing is under it too
+        self.agent_id, self.core, self.setup, self.field = agent_id, core, setup, field
+        self.saved, self.cmd_pub, self.status_pub = saved, cmd_pub, status_pub
+        self.checkpoint, self.every = checkpoint, every_ticks
+        # stop commands reuse the last tick with a newer seq (so the world takes them); every
+        # later command's seq is shifted past them
+        self.steps, self.extra_seq, self.stopped = 0, 0, False
+        self.last_frame_at: float | None = None
+        self.last_tick = -1
+
+    def answer(self, frame, vl) -> None:  # called with self.lock held
+        if self.saved is not None:
+            self.core = _resumed_core(self.setup, self.agent_id, self.field, self.saved, frame)
+            self.saved = None
+        cmd, status = self.core.step(frame, vl)
+        if self.extra_seq:
+            cmd = Command(cmd.agent_id, cmd.tick, cmd.seq + self.extra_seq, cmd.v_mps,
+                          cmd.w_radps, cmd.compute_s)
+        self.cmd_pub.put(messages.encode_cmd(cmd))
+        self.status_pub.put(messages.encode_status(status))
+        self.steps, self.stopped = self.steps + 1, False
+        self.last_frame_at, self.last_tick = time.monotonic(), frame.tick
+        if self.checkpoint is not None and frame.tick % self.every == 0:
+            ckpt.Checkpoint(self.agent_id, frame.tick, status.pose_est, status.cov,
+                            np.asarray(frame.odom_pose, dtype=float)).save(self.checkpoint)
+
+    def stop_if_starved(self, timeout_s: float) -> None:
+        with self.lock:
+            if (self.stopped or self.last_frame_at is None
+                    or time.monotonic() - self.last_frame_at <= timeout_s):
+                return
+            self.cmd_pub.put(messages.encode_cmd(Command(
+                self.agent_id, self.last_tick, self.steps + self.extra_seq, 0.0, 0.0, 0.0)))
+            self.extra_seq, self.stopped = self.extra_seq + 1, True
+        print(f"warning: no sensors for {timeout_s} s after tick {self.last_tick}: stop sent",
+              flush=True)
+
+
 def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: int,
               net: NetworkConfig, lockstep: bool = True, checkpoint: Path | None = None,
               resume: bool = False) -> int:
@@ -110,34 +154,35 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
             print(f"warning: {exc}; starting from the initial pose", flush=True)
     limits = messages.Limits(max_agents=n_agents, max_beams=scenario.lidar.num_beams)
     drops = messages.DropCounter()
-    work: queue.Queue = queue.Queue()
     pairing = Pairing(lockstep)
-    lock = threading.Lock()
     stop = stop_on_signals()
+    box: list[_Answerer] = []
 
     def on_vl(_key: str, vl) -> None:
-        with lock:
+        with box[0].lock:
             ready = pairing.add_vl(vl)
+            for frame, paired in ready or ():
+                box[0].answer(frame, paired)
         if ready is None:
             drops.note(messages.DecodeError("vl_state", "stale", "old or repeated tick"))
-        for item in ready or ():
-            work.put(item)
 
     def on_sensors(_key: str, frame) -> None:
         if frame.agent_id != agent_id:
             drops.note(messages.DecodeError("sensors", "agent", "another agent's frame"))
             return
-        with lock:
+        with box[0].lock:
             ready = pairing.add_sensors(frame)
+            for f, vl in ready or ():
+                box[0].answer(f, vl)
         if ready is None:
             drops.note(messages.DecodeError("sensors", "stale", "old or repeated tick"))
-        for item in ready or ():
-            work.put(item)
 
     fs = FleetSession(net)
     try:
-        cmd_pub = fs.publisher(keys.cmd(fs.fleet, agent_id))
-        status_pub = fs.publisher(keys.status(fs.fleet, agent_id), reliable_block=lockstep)
+        box.append(_Answerer(
+            agent_id, core, setup, field, saved, fs.publisher(keys.cmd(fs.fleet, agent_id)),
+            fs.publisher(keys.status(fs.fleet, agent_id), reliable_block=lockstep), checkpoint,
+            scenario.timeouts.checkpoint_every_ticks))
         fs.subscribe(keys.vl_state(fs.fleet), decoding("vl_state", limits, drops, on_vl))
         fs.subscribe(keys.sensors(fs.fleet, agent_id),
                      decoding("sensors", limits, drops, on_sensors))
@@ -145,36 +190,9 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
         fs.declare_alive("agent", agent_id)  # after the subscriptions: ready means ready
         # the decentralisation invariant, stated where a test (and a user) can read it
         print(f"subscriptions: {' '.join(fs.subscriptions)}", flush=True)
-        # stop commands reuse the last tick with a newer seq (so the world takes them); every
-        # later command's seq is shifted past them
-        steps, extra_seq, stopped, last_frame_at, last_tick = 0, 0, False, None, -1
-        every = scenario.timeouts.checkpoint_every_ticks
-        timeout_s = scenario.timeouts.sensor_timeout_s
-        while not stop.is_set():
-            try:
-                frame, vl = work.get(timeout=0.05)
-            except queue.Empty:
-                if (not lockstep and not stopped and last_frame_at is not None
-                        and time.monotonic() - last_frame_at > timeout_s):
-                    cmd_pub.put(messages.encode_cmd(Command(
-                        agent_id, last_tick, steps + extra_seq, 0.0, 0.0, 0.0)))
-                    extra_seq, stopped = extra_seq + 1, True
-                    print(f"warning: no sensors for {timeout_s} s after tick {last_tick}: "
-                          "stop sent", flush=True)
-                continue
-            if saved is not None:
-                core, saved = _resumed_core(setup, agent_id, field, saved, frame), None
-            cmd, status = core.step(frame, vl)
-            if extra_seq:
-                cmd = Command(cmd.agent_id, cmd.tick, cmd.seq + extra_seq, cmd.v_mps,
-                              cmd.w_radps, cmd.compute_s)
-            cmd_pub.put(messages.encode_cmd(cmd))
-            status_pub.put(messages.encode_status(status))
-            steps, stopped, last_frame_at, last_tick = steps + 1, False, time.monotonic(), \
-                frame.tick
-            if checkpoint is not None and frame.tick % every == 0:
-                ckpt.Checkpoint(agent_id, frame.tick, status.pose_est, status.cov,
-                                np.asarray(frame.odom_pose, dtype=float)).save(checkpoint)
+        while not stop.wait(0.05):
+            if not lockstep:  # lockstep has no wall-clock timeouts: slow is not dead
+                box[0].stop_if_starved(scenario.timeouts.sensor_timeout_s)
     finally:
         print(drops.summary(), flush=True)
         fs.close()

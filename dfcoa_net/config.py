@@ -279,7 +279,7 @@ class TimeoutConfig(Strict):
     cmd_timeout_s: PosFloat = 0.5
     vl_timeout_s: PosFloat = 0.5
     sensor_timeout_s: PosFloat = 0.5
-    checkpoint_every_ticks: Annotated[int, Field(ge=1)] = 5
+    checkpoint_every_ticks: Annotated[int, Field(ge=1)] = 10
 
 
 # --------------------------------------------------------------------------- faults and metrics

@@ -42,12 +42,13 @@ def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, lockstep
         done = next(ln for ln in world_log if ln.startswith("finished:")).split()
         metrics = json.loads((run_dir / "metrics.json").read_text())
         rss = {p.name: p.max_rss_kb / 1024 for p in fleet.procs}
+        cpu = {p.name: p.cpu_s for p in fleet.procs}
     return {"agents": sc.formation.n_agents, "mode": "lockstep" if lockstep else "realtime",
             "speed": speed, "ticks": int(done[1]), "up_wall_s": float(done[4]),
             "startup_s": float(t0_line.split()[2]) - t_start, "sim_ticks": rec.ticks,
             "simulate_wall_s": sim_wall, "latency_ms": metrics["latency_ms"],
             "deadline_misses": metrics["deadline_misses"],
-            "compute_ms": metrics["agent_compute_ms"], "rss_mb": rss}
+            "compute_ms": metrics["agent_compute_ms"], "rss_mb": rss, "cpu_s": cpu}
 
 
 def format_up_bench(r: dict) -> str:
@@ -74,5 +75,7 @@ def format_up_bench(r: dict) -> str:
             f"{comp.get(q, float('nan')):.2f}" for q in ("p50", "p99")) + " ms |",
         f"| RSS per agent (max) | {max(agents_rss):.0f} MB |" if agents_rss else "",
         f"| RSS of the others | {others} (MB) |",
+        "| CPU time per process (s, sampled every 0.5 s) | " + ", ".join(
+            f"{k} {v:.1f}" for k, v in r.get("cpu_s", {}).items()) + " |",
     ]
     return "\n".join(ln for ln in lines if ln)

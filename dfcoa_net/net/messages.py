@@ -15,6 +15,7 @@ ticks per source; ``DropCounter`` counts drops and rate-limits their logging.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated, Literal
@@ -215,6 +216,7 @@ MODELS: dict[str, type[_Msg]] = dict(zip(KINDS, (
     strict=True))
 
 
+@functools.lru_cache(maxsize=256)  # per (kind, limits): computed once, looked up per message
 def unpack_limits(kind: str, limits: Limits = DEFAULT_LIMITS) -> UnpackLimits:
     """msgpack limits for ``kind``: the largest bin of its arrays, its field count, its longest
     list (a shape, or the truth's collisions) and a total just above the largest valid message."""

@@ -115,6 +115,13 @@ def unpack_array(topic: str, name: str, wire, dtype: str, shape: tuple) -> np.nd
 
 def check_values(topic: str, name: str, a: np.ndarray, bound: float) -> None:
     """All finite with magnitude at most ``bound``."""
+    if a.size <= 32:  # poses, twists, covariances: plain floats beat numpy's call overhead
+        values = a.ravel().tolist()
+        if not all(map(math.isfinite, values)):
+            raise DecodeError(topic, "nonfinite", name)
+        if values and max(map(abs, values)) > bound:
+            raise DecodeError(topic, "range", f"{name}: |value| > {bound:g}")
+        return
     if not np.all(np.isfinite(a)):
         raise DecodeError(topic, "nonfinite", name)
     if a.size and np.max(np.abs(a)) > bound:

@@ -1,7 +1,8 @@
 """``dfcoa-net leader``: the virtual leader as its own OS process (DESIGN.md sections 1, 3, 5).
 
-A thin shell around ``VirtualLeader``: on every world clock tick k it steps once and publishes
-VL(k) (reliable, blocking in lockstep); it publishes its plan on start and then every
+A thin shell around ``VirtualLeader``: on every world clock tick k it steps and publishes
+VL(k) (reliable, blocking in lockstep; there one tick ahead, VL(k+1) with clock(k), as the VL is
+open-loop); it publishes its plan on start and then every
 ``NetworkConfig.plan_every_ticks`` for late joiners (the recorder, a restarted agent).
 
 ``--standby`` (DESIGN.md section 5): a hot standby declares the ``leader/standby`` token, follows
@@ -77,13 +78,19 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netw
                 clock = ticks.get(timeout=0.2)
             except queue.Empty:
                 continue
-            if clock.tick < next_tick:
-                continue  # an old or repeated clock: VL(k) was already published
-            # realtime: a skipped clock still advances the VL through every tick it missed
-            while next_tick <= clock.tick:
+            # lockstep: the VL is open-loop (its states depend on nothing the fleet does), so
+            # VL(k+1) goes out with clock(k) and is already there when sensors(k+1) arrive;
+            # the same states, one hop less on every tick's critical path.
+            # realtime: paced by the clock; a skipped clock still advances the VL through
+            # every tick it missed, and only the newest state is sent.
+            target = clock.tick + (1 if lockstep else 0)
+            if target < next_tick:
+                continue  # an old or repeated clock: its VL state was already published
+            while next_tick <= target:
                 state = vl.step(next_tick)
                 next_tick += 1
-            state_pub.put(messages.encode_vl_state(state))
+                if lockstep or next_tick > target:
+                    state_pub.put(messages.encode_vl_state(state))
             if clock.tick % net.plan_every_ticks == 0:
                 plan_pub.put(plan_msg)
     finally:

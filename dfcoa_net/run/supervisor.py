@@ -13,6 +13,7 @@ those deaths are the experiment, not failures. ``--standby`` adds a hot-standby 
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
 import subprocess
@@ -47,17 +48,22 @@ class Proc:
     log: Path
     expected_exit: bool = False  # the world ends by itself; the others are stopped
     max_rss_kb: int = 0  # the largest resident set seen while the mission ran
+    cpu_s: float = 0.0  # user + system CPU time at the last sample
     args: list[str] = field(default_factory=list)
     faulted: bool = False  # killed by the fault schedule: not a failure
     restarts: int = 0
 
     def sample_rss(self) -> None:
+        """Peak RSS and CPU time so far, from /proc (the benchmark reports both)."""
         try:
             for line in Path(f"/proc/{self.popen.pid}/status").read_text().splitlines():
                 if line.startswith("VmRSS:"):
                     self.max_rss_kb = max(self.max_rss_kb, int(line.split()[1]))
+            # fields after the command name: utime and stime are the 12th and 13th, in ticks
+            stat = Path(f"/proc/{self.popen.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            self.cpu_s = (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
         except (OSError, ValueError, IndexError):
-            pass  # gone, or not Linux: RSS is a report, not a requirement
+            pass  # gone, or not Linux: RSS and CPU are a report, not a requirement
 
     def tail(self, lines: int = 15) -> str:
         try:
@@ -73,7 +79,8 @@ class ProcessGroup:
     run_dir: Path
     procs: list[Proc] = field(default_factory=list)
 
-    def start(self, name: str, args: list[str], expected_exit: bool = False) -> Proc:
+    def start(self, name: str, args: list[str], expected_exit: bool = False,
+              nice: int = 0) -> Proc:
         """Start ``dfcoa-net ARGS`` as ``name``; a second start of one name (a restart) appends
         to its log and replaces it in ``find`` (the old one stays listed in ``procs``)."""
         log = self.run_dir / "logs" / f"{name}.log"
@@ -86,6 +93,11 @@ class ProcessGroup:
         popen = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", *args], stdout=fh,
                                  stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
         fh.close()  # the child holds its own descriptor
+        if nice:
+            try:  # off the control loop's critical path: let the loop's processes run first
+                os.setpriority(os.PRIO_PROCESS, popen.pid, nice)
+            except OSError:
+                pass
         p = Proc(name, popen, log, expected_exit, args=list(args))
         self.procs.append(p)
         return p
@@ -175,6 +187,23 @@ class UpOptions:
     seed: int = 0
 
 
+def warm_kernels(echo=print) -> float:
+    """Compile (or load from numba's cache) every kernel once, here, before the fleet starts:
+    on a fresh install each process would otherwise compile the same kernels at the same time
+    (about 13 s each on two cores) and race the world's start-up timeout. Returns seconds."""
+    from dfcoa_net.agent import warmup as agent_warmup
+    from dfcoa_net.planning.astar import warmup as planning_warmup
+    from dfcoa_net.world.lidar import warmup as lidar_warmup
+
+    t0 = time.monotonic()
+    for warm in (planning_warmup, lidar_warmup, agent_warmup):
+        warm()
+    took = time.monotonic() - t0
+    if took > 2.0:
+        echo(f"compiled the numba kernels in {took:.1f} s (cached from now on)")
+    return took
+
+
 def run_up(scenario_file: Path, n_agents: int, run_dir: Path, lockstep: bool, speed: float,
            fleet_name: str, echo=print, connect: str | None = None, only: str | None = None,
            mission_timeout_s: float = 3600.0,
@@ -211,9 +240,12 @@ def run_up(scenario_file: Path, n_agents: int, run_dir: Path, lockstep: bool, sp
                 "--checkpoint", str(ckpt_dir / f"{name}.json"), *(["--resume"] if resume else [])]
 
     def start(name: str, resume: bool = False) -> Proc:
-        return fleet.start(name, args_for(name, resume), expected_exit=True)
+        # the recorder only listens: it yields the CPU to the tick's critical path
+        return fleet.start(name, args_for(name, resume), expected_exit=True,
+                           nice=10 if name == "recorder" else 0)
 
     try:
+        warm_kernels(echo)
         if connect is None:
             router = fleet.start("router", ["router", "--listen", endpoint])
             if not wait_for_line(router.log, "ready", router.popen, 30.0):
@@ -259,7 +291,7 @@ def run_up(scenario_file: Path, n_agents: int, run_dir: Path, lockstep: bool, sp
             if time.monotonic() >= next_rss:
                 for p in fleet.current():
                     p.sample_rss()
-                next_rss = time.monotonic() + 1.0
+                next_rss = time.monotonic() + 0.5
             time.sleep(0.02)
         else:
             echo(f"error: the mission did not end within {mission_timeout_s:.0f} s")

@@ -236,8 +236,12 @@ def test_reset_closes_every_connection_and_new_ones_work(proxy, echo):
 
 
 def test_a_refusing_upstream_closes_the_client():
-    with LinkProxy("127.0.0.1", free_port()) as p, connect(p.port) as c:
-        assert closed_by_peer(c)
+    with LinkProxy("127.0.0.1", free_port()) as p:
+        try:
+            with connect(p.port) as c:
+                assert closed_by_peer(c)
+        except ConnectionResetError:
+            pass  # the reset can beat connect() itself back to the client: closed just the same
         assert wait_for(lambda: p.stats()["upstream_failures"] == 1)
         assert p.stats()["open"] == 0
 
