@@ -122,7 +122,8 @@ class _Answerer:
         self.status_pub.put(messages.encode_status(status))
         self.steps, self.stopped = self.steps + 1, False
         self.last_frame_at, self.last_tick = time.monotonic(), frame.tick
-        if self.checkpoint is not None and frame.tick % self.every == 0:
+        # staggered by id: a fleet's agents do not all hit the disk in the same tick
+        if self.checkpoint is not None and (frame.tick + self.agent_id) % self.every == 0:
             ckpt.Checkpoint(self.agent_id, frame.tick, status.pose_est, status.cov,
                             np.asarray(frame.odom_pose, dtype=float)).save(self.checkpoint)
 

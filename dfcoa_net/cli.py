@@ -322,7 +322,7 @@ def up(
     only: Annotated[str | None, typer.Option(
         help="Start only these: world, leader, recorder, agents[:3,4 or 1-4].")] = None,
     fault: Annotated[list[str] | None, typer.Option(
-        help="A fault, in simulated seconds (repeatable; added to the file's [[faults]]): "
+        help="A fault, in simulated seconds (repeatable; added to the scenario file's faults): "
         "kill:agent2@30s, kill:leader@30s, freeze:agent1@20s+5s, restart:agent3@40s+3s, "
         "delay:agent1=200ms~50ms@10s-60s (each direction of its link), "
         "partition:leader@25s+3s (black hole), reset:agent2@30s, "

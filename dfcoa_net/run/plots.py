@@ -109,7 +109,22 @@ def plot_pose_errors(rec: Recording, path: Path) -> None:
     plt.close(fig)
 
 
-def plot_metric_series(t_s: np.ndarray, series: dict[str, np.ndarray], path: Path) -> None:
+def fault_windows(events: list[dict], t_end_s: float) -> list[tuple[str, float, float]]:
+    """(label, start, end) of every fault the supervisor announced (an instant or a kill
+    without end: end = start or the run's end)."""
+    sup = [e for e in events if e.get("source") == "supervisor"]
+    out = []
+    for s in (e for e in sup if e["phase"] == "start"):
+        end = next((e["t_s"] for e in sup if e["phase"] == "end" and e["target"] == s["target"]
+                    and e["what"] == s["what"] and e["wall_s"] >= s["wall_s"]), None)
+        if end is None:
+            end = s["t_s"] if s["what"] == "reset" else t_end_s
+        out.append((f"{s['what']} {s['target']}", float(s["t_s"]), float(end)))
+    return out
+
+
+def plot_metric_series(t_s: np.ndarray, series: dict[str, np.ndarray], path: Path,
+                       faults: list[tuple[str, float, float]] = ()) -> None:
     plt = _plt()
     names = [k for k in series if np.asarray(series[k]).shape == np.asarray(t_s).shape]
     fig, axs = plt.subplots(len(names), 1, figsize=(8, 1.6 * len(names) + 1), sharex=True,
@@ -117,6 +132,11 @@ def plot_metric_series(t_s: np.ndarray, series: dict[str, np.ndarray], path: Pat
     for ax, name in zip(axs[:, 0], names, strict=True):
         ax.plot(t_s, series[name], lw=0.9)
         ax.set_ylabel(name, fontsize=8)
+        for _label, t0, t1 in faults:  # the fault windows, shaded, on every curve
+            ax.axvspan(t0, max(t1, t0 + 0.1), color="tab:red", alpha=0.15, lw=0)
+    for label, t0, _t1 in faults:
+        axs[0, 0].annotate(label, (t0, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
+                           color="tab:red", va="bottom")
     axs[-1, 0].set_xlabel("t [s]")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -131,5 +151,6 @@ def write_plots(rec: Recording, grid: OccupancyGrid, series: dict[str, np.ndarra
     plot_trajectories(rec, grid, paths[0])
     plot_velocities(rec, paths[1])
     plot_pose_errors(rec, paths[2])
-    plot_metric_series(rec.t_s, series, paths[3])
+    t_end = float(rec.t_s[-1]) if rec.ticks else 0.0
+    plot_metric_series(rec.t_s, series, paths[3], fault_windows(rec.events, t_end))
     return paths

@@ -10,6 +10,7 @@ the same ``Recording`` the in-process engine builds and writes ``arrays.npz``, `
 
 from __future__ import annotations
 
+import functools
 import threading
 import time
 from pathlib import Path
@@ -132,6 +133,7 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Ne
     return 0
 
 
+@functools.lru_cache(maxsize=4096)  # a fleet has a few dozen keys: classify each once
 def kind_of(key: str, fleet: str) -> str | None:
     """The message kind a key expression of this fleet carries (None: not one of ours)."""
     fixed = {keys.clock(fleet): "clock", keys.truth(fleet): "truth",

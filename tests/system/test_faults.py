@@ -61,3 +61,15 @@ def test_kill_the_leader_the_standby_takes_over(tmp_path):
     m = _up(tmp_path, "standby", "--standby", "--fault", "kill:leader@20s")
     (f,) = m["faults"]
     assert f["takeover_s"] is not None and f["takeover_s"] <= 1.5
+
+
+@pytest.mark.slow
+def test_restart_an_agent_it_resumes_from_its_checkpoint(tmp_path):
+    m = _up(tmp_path, "restart", "--fault", "restart:agent3@20s+3s")
+    (f,) = m["faults"]
+    assert f["restart_error_m"] is not None and f["restart_error_m"] <= 0.2
+    # at 3x the new process's start-up (about 2 s of wall) is 6 s of sim: the 10 s bar is
+    # measured at 1x by configs/experiments/freeze-restart.toml; here it must rejoin at all
+    assert f["rejoin_s"] is not None
+    log = (tmp_path / "restart" / "logs" / "agent3.log").read_text()
+    assert "resume: checkpoint of tick" in log and "started again" in log
