@@ -26,10 +26,14 @@ _TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True, inline="always")
-def _wrap(a):
+def wrap_angle_kernel(a):
+    """``state.wrap_angle`` for one float inside kernels (the localization kernels use it)."""
     # numpy's wrap_angle, operation for operation: mod(a + pi, 2 pi) - pi, with -pi -> pi
     w = (a + _PI) % _TWO_PI - _PI
     return _PI if w == -_PI else w
+
+
+_wrap = wrap_angle_kernel
 
 
 @njit(cache=True, inline="always")

@@ -21,15 +21,10 @@ import math
 import numpy as np
 from numba import njit
 
-_PI = math.pi
-_TWO_PI = 2.0 * math.pi
+from dfcoa_net.control.kernels import wrap_angle_kernel as _wrap
 
 
-@njit(cache=True, inline="always")
-def _wrap(a):
-    # numpy's wrap_angle, operation for operation: mod(a + pi, 2 pi) - pi, with -pi -> pi
-    w = (a + _PI) % _TWO_PI - _PI
-    return _PI if w == -_PI else w
+
 
 
 @njit(cache=True)

@@ -19,6 +19,7 @@ from pathlib import Path
 from dfcoa_net.config import ExperimentConfig, load_scenario, resolve_scenario
 from dfcoa_net.maps import grid_from_config
 from dfcoa_net.run.faults import parse_fault, with_faults
+from dfcoa_net.run.report import fmt_value
 
 COLUMNS = ("condition", "seed", "rc", "goal_reached", "collisions", "fce_rms_m", "fse_rms_m",
            "stability_pct", "min_inter_vehicle_m", "latency_p99_ms", "deadline_misses",
@@ -71,16 +72,6 @@ def summarise(rows: list[dict]) -> list[dict]:
     return out
 
 
-def _fmt(v) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return f"{v:.3f}"
-    return str(v)
-
-
 def write_tables(exp: ExperimentConfig, rows: list[dict], out: Path) -> None:
     tmp = out / "results.csv.tmp"
     with open(tmp, "w", newline="") as fh:
@@ -97,7 +88,7 @@ def write_tables(exp: ExperimentConfig, rows: list[dict], out: Path) -> None:
              "| condition | " + " | ".join(keys) + " |",
              "|---|" + "---:|" * len(keys)]
     for s in summary:
-        lines.append(f"| {s['condition']} | " + " | ".join(_fmt(s[k]) for k in keys) + " |")
+        lines.append(f"| {s['condition']} | " + " | ".join(fmt_value(s[k]) for k in keys) + " |")
     (out / "results.md").write_text("\n".join(lines) + "\n")
 
 

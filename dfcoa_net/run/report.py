@@ -41,7 +41,8 @@ def paper_column(scenario_name: str) -> int | None:
     return None
 
 
-def _fmt(v) -> str:
+def fmt_value(v) -> str:
+    """A metrics.json value for a table cell: None as '-', bools as yes/no."""
     if v is None:
         return "-"
     if isinstance(v, bool):
@@ -58,13 +59,13 @@ def table_rows(metrics: dict) -> list[tuple[str, str, str, str]]:
     rows = []
     for key, label, unit, *paper in TABLE5_ROWS:
         p = paper[col - 3] if col else None
-        rows.append((label, _fmt(metrics.get(key)), _fmt(p), unit))
+        rows.append((label, fmt_value(metrics.get(key)), fmt_value(p), unit))
     lat = metrics.get("latency_ms")
     if lat:
         for q in ("p50", "p90", "p99", "max"):
-            rows.append((f"Loop latency {q}", _fmt(lat.get(q)), "-", "ms"))
-        rows.append(("Deadline misses", _fmt(metrics.get("deadline_misses")), "-", "-"))
-    rows.append(("Invalid messages dropped", _fmt(metrics.get("invalid_messages")), "-", "-"))
+            rows.append((f"Loop latency {q}", fmt_value(lat.get(q)), "-", "ms"))
+        rows.append(("Deadline misses", fmt_value(metrics.get("deadline_misses")), "-", "-"))
+    rows.append(("Invalid messages dropped", fmt_value(metrics.get("invalid_messages")), "-", "-"))
     return rows
 
 
