@@ -24,9 +24,6 @@ from numba import njit
 from dfcoa_net.control.kernels import wrap_angle_kernel as _wrap
 
 
-
-
-
 @njit(cache=True)
 def move_particles(particles, z, rot1, trans, rot2, sd_rot1, sd_trans, sd_rot2):
     """Every particle (n, 3) moved by its own noisy (rot1, trans, rot2); ``z`` (3, n) are the
