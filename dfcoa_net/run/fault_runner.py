@@ -100,6 +100,10 @@ class FaultRunner:
         proc = self._group.find(name)
         wall = time.time()
         detail = ""
+        here = (name in self.proxies) if f.kind in ("delay", "partition", "reset") else (
+            self._group.find("world") is not None if f.kind == "disturb" else proc is not None)
+        if not here:  # another host's supervisor started it: that one runs this fault
+            return
         if f.kind in ("kill", "restart") and a.phase == "start":
             if proc is not None and proc.popen.poll() is None:
                 proc.faulted = True  # its death is the experiment, not a failure
