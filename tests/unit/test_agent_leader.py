@@ -45,6 +45,21 @@ def test_leader_starts_along_its_plan_and_stops_inside_the_goal_radius():
     assert done[-1].progress == 1.0
 
 
+def test_a_resumed_leader_carries_on_where_the_primary_stopped():
+    # the hot standby's takeover: from the last published VL(k) it must produce what the
+    # primary would have produced from VL(k+1) on (same plan, pose and progress)
+    sc = _scenario()
+    plan = make_plan(sc, _grid(sc))
+    primary = VirtualLeader(sc, plan)
+    states = [primary.step(k) for k in range(120)]
+    standby = VirtualLeader.resume(sc, plan, states[79])
+    for k in range(80, 120):
+        s = standby.step(k)
+        assert np.allclose(s.pose, states[k].pose, atol=1e-9)
+        assert np.allclose(s.twist, states[k].twist, atol=1e-9)
+        assert s.progress == pytest.approx(states[k].progress, abs=1e-9)
+
+
 def test_unplannable_start_is_a_planning_error_naming_the_field():
     sc = _scenario(start=(9.5, 1.0))  # inside the block
     with pytest.raises(PlanningError, match="'start'"):
