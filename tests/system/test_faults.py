@@ -11,9 +11,18 @@ process by its own pid; each wait has a timeout.
 from __future__ import annotations
 
 import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
-from netutil import run_cli
+from netutil import run_cli, wait_for
+
+from dfcoa_net.config import load_scenario, resolve_scenario
+from dfcoa_net.run.rundir import scenario_toml
 
 SPEED = "3"
 
@@ -73,3 +82,39 @@ def test_restart_an_agent_it_resumes_from_its_checkpoint(tmp_path):
     assert f["rejoin_s"] is not None
     log = (tmp_path / "restart" / "logs" / "agent3.log").read_text()
     assert "resume: checkpoint of tick" in log and "started again" in log
+
+
+@pytest.mark.slow
+def test_on_failure_policy_restarts_an_agent_that_died_by_itself(tmp_path):
+    # not a scheduled fault: the test kills agent 2 by its pid, as a crash would; the
+    # supervisor's on-failure policy starts it again (from its checkpoint) and the run succeeds
+    sc, _ = load_scenario(resolve_scenario("scenario1"))
+    scen = tmp_path / "policy.toml"
+    scen.write_text(scenario_toml(sc.with_overrides(**{"supervisor.restart": "on-failure",
+                                                       "supervisor.restart_backoff_s": 0.5})))
+    out = tmp_path / "policy"
+    proc = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", "up", "--agents", "4",
+                             "--scenario", str(scen), "--mode", "realtime", "--speed", SPEED,
+                             "--out", str(out), "--fleet", "policy"], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        seen = ""  # the supervisor's list of what it started (the console may wrap it)
+        while "world (pid" not in " ".join(seen.split()):
+            line = proc.stdout.readline()
+            assert line, seen
+            seen += line
+        pid = int(re.search(r"agent2 \(pid (\d+)\)", " ".join(seen.split())).group(1))
+        assert wait_for(lambda: "ticking" in (out / "logs" / "world.log").read_text(), 120.0)
+        time.sleep(5.0)
+        os.kill(pid, signal.SIGKILL)
+        text, _ = proc.communicate(timeout=600)
+        text = seen + text
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=30)
+    assert proc.returncode == 0, text[-3000:]
+    assert re.search(r"warning: agent2 \(pid \d+\) exited with -9; restarting it",
+                     " ".join(text.split()))
+    assert "resume: checkpoint of tick" in (out / "logs" / "agent2.log").read_text()
+    assert json.loads((out / "metrics.json").read_text())["collisions"] == 0
