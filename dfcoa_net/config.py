@@ -311,6 +311,9 @@ class FaultConfig(Strict):
             raise ValueError(f"a {self.kind} fault needs duration_s or until_s")
         if self.kind == "disturb" and not self.target.startswith("agent"):
             raise ValueError("only an agent's UGV can be disturbed")
+        if self.kind == "restart" and self.target == "leader":
+            # a new leader has no state to resume from; a hot standby has (up --standby)
+            raise ValueError("a leader is not restarted: run up --standby and kill it")
         return self
 
     @property

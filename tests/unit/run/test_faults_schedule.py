@@ -41,7 +41,7 @@ def test_fields_of_a_delay_and_a_freeze():
     ("kill:world@3s", "target"), ("freeze:agent1@3s", "needs duration_s"),
     ("delay:agent1@3s+2s", "needs '=MEANms"), ("delay:agent1=fast@3s+2s", "MEANms"),
     ("kill:agent1=3@3s", "takes no '=' value"), ("restart:agent1@5s-3s", "after at_s"),
-    ("disturb:leader@0s-3s", "only an agent"),
+    ("disturb:leader@0s-3s", "only an agent"), ("restart:leader@5s+3s", "--standby"),
 ])
 def test_bad_spellings_say_what_is_wrong(bad, says):
     with pytest.raises(FaultSpecError, match=says):
