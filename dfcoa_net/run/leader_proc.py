@@ -10,6 +10,8 @@ the primary's VL states and the clock without publishing, and takes over when th
 token goes away (or when there is no primary at all, as after a restart): it declares the
 primary token, resumes from the last VL state it saw (``VirtualLeader.resume``), catches up to
 the newest clock tick and publishes from there. The takeover is announced as an ``Event``.
+A leader restarted with nothing seen (no primary left) replays its open-loop trajectory from
+tick 0 up to the clock: the VL is a function of time alone, so it lands where it would have been.
 """
 
 from __future__ import annotations
@@ -89,7 +91,7 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, n_agents: int, net: Netw
             while next_tick <= target:
                 state = vl.step(next_tick)
                 next_tick += 1
-                if lockstep or next_tick > target:
+                if state.tick >= clock.tick:  # catching up: only states not yet overdue
                     state_pub.put(messages.encode_vl_state(state))
             if clock.tick % net.plan_every_ticks == 0:
                 plan_pub.put(plan_msg)
