@@ -52,14 +52,23 @@ def test_same_seed_same_metrics_and_report_rebuild(configs_dir, tmp_path):
 
 
 def test_ctrl_c_keeps_what_ran(tmp_path):
+    # a leader at 0.03 m/s: about 9000 ticks to the goal, so the run is certainly still going
+    # when the SIGINT comes (the whole of scenario 1 simulates in under 2 s)
+    from dfcoa_net.config import resolve_scenario
+    from dfcoa_net.run.rundir import scenario_toml
+
+    sc, _ = load_scenario(resolve_scenario("scenario1"))
+    slow = tmp_path / "slow.toml"
+    slow.write_text(scenario_toml(sc.with_overrides(**{"leader.desired_speed_mps": 0.03,
+                                                       "duration_s": 1200.0})))
     run = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", "simulate", "scenario1",
+    proc = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", "simulate", str(slow),
                              "--out", str(run), "--no-plots"], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _, err = ctrl_c_when(proc, run / "scenario.toml", 3.0)  # a few seconds of simulation
     assert proc.returncode == 130, err[-2000:]
     m = json.loads((run / "metrics.json").read_text())
-    assert m["interrupted"] is True and 0 < m["ticks"] < 1200
+    assert m["interrupted"] is True and 0 < m["ticks"] < 12000 and not m["goal_reached"]
     assert (run / "arrays.npz").exists() and (run / "report.md").exists()
 
 

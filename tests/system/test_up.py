@@ -15,7 +15,7 @@ import subprocess
 import sys
 
 import pytest
-from netutil import RouterProc, ctrl_c_when, free_port, run_cli
+from netutil import RouterProc, ctrl_c_when, free_port, run_cli, wait_for
 
 from dfcoa_net.config import load_scenario, resolve_scenario
 from dfcoa_net.run.mcap_log import read_messages
@@ -119,11 +119,24 @@ def test_two_hosts_two_linked_routers(tmp_path):
 
 @pytest.mark.slow
 def test_ctrl_c_stops_the_fleet_and_keeps_a_readable_recording(tmp_path):
+    # a leader at 0.03 m/s cannot finish before the SIGINT, which comes 3 s after tick 0
+    sc, _ = load_scenario(resolve_scenario("scenario1"))
+    slow = tmp_path / "slow.toml"
+    slow.write_text(scenario_toml(sc.with_overrides(**{"leader.desired_speed_mps": 0.03,
+                                                       "duration_s": 1200.0})))
     run = tmp_path / "up"
     proc = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", "up", "--agents", "4",
-                             "--out", str(run), "--fleet", "ctrlc"], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    out, err = ctrl_c_when(proc, run / "run.mcap", 4.0)  # some ticks
+                             "--scenario", str(slow), "--out", str(run), "--fleet", "ctrlc"],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    world_log = run / "logs" / "world.log"
+    try:
+        wait_for(lambda: world_log.exists() and "ticking" in world_log.read_text(), 120.0)
+    except BaseException:
+        proc.kill()
+        proc.wait(timeout=30)
+        raise
+    out, err = ctrl_c_when(proc, world_log, 3.0)  # some ticks
     assert proc.returncode == 130, out[-3000:] + err[-2000:]
     pids = [int(p) for p in re.findall(r"\(pid (\d+)\)", out)]
     assert len(pids) == 8  # router, recorder, leader, 4 agents, world
@@ -131,7 +144,7 @@ def test_ctrl_c_stops_the_fleet_and_keeps_a_readable_recording(tmp_path):
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
     m = json.loads((run / "metrics.json").read_text())
-    assert 0 < m["ticks"] < 1200 and m["collisions"] == 0
+    assert 0 < m["ticks"] < 12000 and m["collisions"] == 0 and not m["goal_reached"]
     rep = run_cli("report", str(run), cwd=tmp_path)  # the MCAP alone still rebuilds it
     assert rep.returncode == 0, rep.stderr[-2000:]
 
