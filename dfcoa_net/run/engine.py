@@ -9,6 +9,8 @@ reproduce its ``metrics.json`` exactly, so every random stream is seeded from (s
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -167,8 +169,15 @@ def run_simulation(
     rec = Recording.empty(scenario, n, seed, fleet.offsets, fleet.plan, run_mode="simulate")
     settle_ticks = int(round(scenario.settle_s / scenario.dt_s))
     goal_tick: int | None = None
+    # Ctrl-C ends the run between ticks: a KeyboardInterrupt raised inside a numba kernel
+    # comes out as a SystemError, and half a tick is no state to keep
+    stop = threading.Event()
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, lambda *_: stop.set()) if main else None
     try:
         for k in range(scenario.n_ticks):
+            if stop.is_set():
+                raise KeyboardInterrupt
             t = step_tick(fleet, k)
             rec.append(k * scenario.dt_s, t.poses_before, t.truth.twists, t.alive, t.vl,
                        t.statuses, t.cmds, t.truth.collisions)
@@ -181,4 +190,7 @@ def run_simulation(
     except KeyboardInterrupt:
         # Ctrl-C ends the run, not the recording: what was simulated is kept and reported
         rec.interrupted = True
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
     return rec.finish(MODES)
