@@ -157,34 +157,31 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
     drops = messages.DropCounter()
     pairing = Pairing(lockstep)
     stop = stop_on_signals()
-    box: list[_Answerer] = []
-
-    def on_vl(_key: str, vl) -> None:
-        with box[0].lock:
-            ready = pairing.add_vl(vl)
-            for frame, paired in ready or ():
-                box[0].answer(frame, paired)
-        if ready is None:
-            drops.note(messages.DecodeError("vl_state", "stale", "old or repeated tick"))
-
-    def on_sensors(_key: str, frame) -> None:
-        if frame.agent_id != agent_id:
-            drops.note(messages.DecodeError("sensors", "agent", "another agent's frame"))
-            return
-        with box[0].lock:
-            ready = pairing.add_sensors(frame)
-            for f, vl in ready or ():
-                box[0].answer(f, vl)
-        if ready is None:
-            drops.note(messages.DecodeError("sensors", "stale", "old or repeated tick"))
 
     fs = FleetSession(net)
     try:
-        box.append(_Answerer(
+        ans = _Answerer(
             agent_id, core, setup, field, saved, fs.publisher(keys.cmd(fs.fleet, agent_id)),
             fs.publisher(keys.status(fs.fleet, agent_id), reliable_block=lockstep), checkpoint,
-            scenario.timeouts.checkpoint_every_ticks))
-        fs.subscribe(keys.vl_state(fs.fleet), decoding("vl_state", limits, drops, on_vl))
+            scenario.timeouts.checkpoint_every_ticks)
+
+        def offer(add, msg, topic: str) -> None:
+            """Pair ``msg`` (``add``: the pairing's method for it) and answer what is ready."""
+            with ans.lock:
+                ready = add(msg)
+                for frame, vl in ready or ():
+                    ans.answer(frame, vl)
+            if ready is None:
+                drops.note(messages.DecodeError(topic, "stale", "old or repeated tick"))
+
+        def on_sensors(_key: str, frame) -> None:
+            if frame.agent_id != agent_id:
+                drops.note(messages.DecodeError("sensors", "agent", "another agent's frame"))
+                return
+            offer(pairing.add_sensors, frame, "sensors")
+
+        fs.subscribe(keys.vl_state(fs.fleet), decoding(
+            "vl_state", limits, drops, lambda _k, vl: offer(pairing.add_vl, vl, "vl_state")))
         fs.subscribe(keys.sensors(fs.fleet, agent_id),
                      decoding("sensors", limits, drops, on_sensors))
         fs.leave_with_world(stop)
@@ -193,7 +190,7 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, n_agents: 
         print(f"subscriptions: {' '.join(fs.subscriptions)}", flush=True)
         while not stop.wait(0.05):
             if not lockstep:  # lockstep has no wall-clock timeouts: slow is not dead
-                box[0].stop_if_starved(scenario.timeouts.sensor_timeout_s)
+                ans.stop_if_starved(scenario.timeouts.sensor_timeout_s)
     finally:
         print(drops.summary(), flush=True)
         fs.close()

@@ -9,6 +9,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 from dfcoa_net.run.supervisor import stop_process
 
@@ -67,3 +68,16 @@ def wait_for(pred, timeout_s: float = 15.0, step_s: float = 0.02) -> bool:
             return True
         time.sleep(step_s)
     return bool(pred())
+
+
+def slow_scenario1(tmp_path) -> Path:
+    """Scenario 1 with a leader at 0.03 m/s: about 9000 ticks to the goal, so a run is
+    certainly still going when a test interrupts it (the real one simulates in under 2 s)."""
+    from dfcoa_net.config import load_scenario, resolve_scenario
+    from dfcoa_net.run.rundir import scenario_toml
+
+    sc, _ = load_scenario(resolve_scenario("scenario1"))
+    path = Path(tmp_path) / "slow.toml"
+    path.write_text(scenario_toml(sc.with_overrides(**{"leader.desired_speed_mps": 0.03,
+                                                       "duration_s": 1200.0})))
+    return path

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 import tomli_w
-from netutil import ctrl_c_when, run_cli
+from netutil import ctrl_c_when, run_cli, slow_scenario1
 
 from dfcoa_net.config import load_scenario
 
@@ -52,15 +52,7 @@ def test_same_seed_same_metrics_and_report_rebuild(configs_dir, tmp_path):
 
 
 def test_ctrl_c_keeps_what_ran(tmp_path):
-    # a leader at 0.03 m/s: about 9000 ticks to the goal, so the run is certainly still going
-    # when the SIGINT comes (the whole of scenario 1 simulates in under 2 s)
-    from dfcoa_net.config import resolve_scenario
-    from dfcoa_net.run.rundir import scenario_toml
-
-    sc, _ = load_scenario(resolve_scenario("scenario1"))
-    slow = tmp_path / "slow.toml"
-    slow.write_text(scenario_toml(sc.with_overrides(**{"leader.desired_speed_mps": 0.03,
-                                                       "duration_s": 1200.0})))
+    slow = slow_scenario1(tmp_path)
     run = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", "simulate", str(slow),
                              "--out", str(run), "--no-plots"], cwd=tmp_path,

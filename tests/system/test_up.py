@@ -15,7 +15,7 @@ import subprocess
 import sys
 
 import pytest
-from netutil import RouterProc, ctrl_c_when, free_port, run_cli, wait_for
+from netutil import RouterProc, ctrl_c_when, free_port, run_cli, slow_scenario1, wait_for
 
 from dfcoa_net.config import load_scenario, resolve_scenario
 from dfcoa_net.run.mcap_log import read_messages
@@ -120,10 +120,7 @@ def test_two_hosts_two_linked_routers(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_stops_the_fleet_and_keeps_a_readable_recording(tmp_path):
     # a leader at 0.03 m/s cannot finish before the SIGINT, which comes 3 s after tick 0
-    sc, _ = load_scenario(resolve_scenario("scenario1"))
-    slow = tmp_path / "slow.toml"
-    slow.write_text(scenario_toml(sc.with_overrides(**{"leader.desired_speed_mps": 0.03,
-                                                       "duration_s": 1200.0})))
+    slow = slow_scenario1(tmp_path)
     run = tmp_path / "up"
     proc = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", "up", "--agents", "4",
                              "--scenario", str(slow), "--out", str(run), "--fleet", "ctrlc"],
