@@ -1,4 +1,4 @@
-"""Every configuration model of dfcoa-net, and the one loader that validates scenario files.
+"""Every configuration model of dfcoa-net (files are read and validated by ``dfcoa_net.loader``).
 
 All models forbid unknown fields (``extra="forbid"``) and are frozen, so a typo in a scenario file
 is an error naming the file, the field and the reason, never a silently ignored setting. Paper
@@ -9,16 +9,23 @@ documented engineering choice. Behaviour comes from these objects only: no modul
 from __future__ import annotations
 
 import math
-import tomllib
-from pathlib import Path
+from enum import StrEnum
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Prob = Annotated[float, Field(ge=0, le=1)]
+
+
+class Mode(StrEnum):
+    """How a networked run keeps time (docs/design.md section 3): ``lockstep`` waits for every
+    answer and reproduces ``simulate`` exactly; ``realtime`` ticks on the wall clock."""
+
+    lockstep = "lockstep"
+    realtime = "realtime"
 
 
 class ConfigError(ValueError):
@@ -61,8 +68,8 @@ class RobotConfig(Strict):
 
 
 class LidarConfig(Strict):
-    """The simulated 2-D LiDAR (DESIGN.md section 4): beams over the field of view, range limits,
-    Gaussian range noise and dropout."""
+    """The simulated 2-D LiDAR (docs/design.md section 4): beams over the field of view, range
+    limits, Gaussian range noise and dropout."""
 
     num_beams: Annotated[int, Field(ge=8, le=4096)] = 360
     fov_rad: Annotated[float, Field(gt=0, le=2 * math.pi)] = 2 * math.pi
@@ -106,11 +113,11 @@ class DisturbanceConfig(Strict):
 
 # --------------------------------------------------------------------------- leader and planning
 class PlannerConfig(Strict):
-    """Improved A* (paper Eq. 12-13; DESIGN.md section 5).
+    """Improved A* (paper Eq. 12-13; docs/design.md section 5).
 
     f = g + h * (1 - (alpha/c2) * (R - r)/R) + o, o = (beta/c1) * sum_k 1/max(dist_k, eps).
     ``alpha`` is signed: a negative value raises the heuristic weight above 1 (fewer expansions).
-    ``weight_from`` picks the reference of r in the weight: ``"goal"`` is DESIGN.md's literal
+    ``weight_from`` picks the reference of r in the weight: ``"goal"`` is docs/design.md's literal
     r(n) = |n - goal| (the weight ramps towards the goal); ``"start"`` measures r from the start,
     r(n) = |n - start|, which is Pohl's (1973) dynamic weighting (weight 1 - alpha/c2 at the
     start, relaxing to 1 at distance R from it).
@@ -136,7 +143,7 @@ class PlannerConfig(Strict):
 
 
 class LeaderConfig(Strict):
-    """The virtual leader (DESIGN.md section 5; paper Tables 3-4): pure pursuit along the
+    """The virtual leader (docs/design.md section 5; paper Tables 3-4): pure pursuit along the
     improved-A* plan on the map inflated by ``plan_inflation_m``."""
 
     desired_speed_mps: PosFloat = 0.3
@@ -167,7 +174,7 @@ class FormationConfig(Strict):
 
 
 class ControllerConfig(Strict):
-    """Corrected formation law (DESIGN.md section 6; paper Eq. 15-28, Table 3-4)."""
+    """Corrected formation law (docs/design.md section 6; paper Eq. 15-28, Table 3-4)."""
 
     k1: PosFloat = 2.8
     k2: PosFloat = 0.7
@@ -270,7 +277,7 @@ class MclConfig(Strict):
 
 
 class TimeoutConfig(Strict):
-    """Staleness limits, the fault defences of DESIGN.md sections 4 and 6: every agent enters
+    """Staleness limits, the fault defences of docs/design.md sections 4 and 6: every agent enters
     ``no_leader`` when its VL state is older than ``vl_timeout_s`` and stops when its sensors
     are older than ``sensor_timeout_s``; the world brakes a UGV whose agent sent no command for
     ``cmd_timeout_s``. An agent writes its checkpoint (estimate and covariance, atomically)
@@ -284,11 +291,11 @@ class TimeoutConfig(Strict):
 
 # --------------------------------------------------------------------------- faults and metrics
 class FaultConfig(Strict):
-    """One scheduled fault (DESIGN.md section 8), executed by the supervisor of ``up`` at
+    """One scheduled fault (docs/design.md section 8), executed by the supervisor of ``up`` at
     simulated time ``at_s``. It lasts ``duration_s`` or until ``until_s`` (kill: for good;
     reset: an instant). ``delay`` adds ``delay_ms`` +- ``jitter_ms`` to each direction of the
     target's link; ``disturb`` adds a twist (``v_mps``, ``w_radps``) to an agent's UGV.
-    The command-line spelling is parsed by ``dfcoa_net.run.faults.parse_fault``."""
+    The command-line spelling is parsed by ``dfcoa_net.ops.faults.parse_fault``."""
 
     kind: Literal["kill", "freeze", "restart", "delay", "partition", "reset", "disturb"]
     target: Annotated[str, Field(pattern=r"^(agent[0-9]+|leader)$")]
@@ -335,13 +342,13 @@ class SupervisorConfig(Strict):
 
 
 class MetricsConfig(Strict):
-    """Thresholds and weights of DESIGN.md section 7."""
+    """Thresholds and weights of docs/design.md section 7."""
 
     tau_c_m: PosFloat = 0.5
     tau_s_m: PosFloat = 0.5
     fste_window_s: PosFloat = 2.0
     # R sums ordered pairs i != j (Eq. 11 as printed), so each pair counts twice: lambda1 = 0.5
-    # makes one pair at d_crit score exactly 1, as DESIGN.md section 7 intends.
+    # makes one pair at d_crit score exactly 1, as docs/design.md section 7 intends.
     risk_lambda1: NonNegFloat = 0.5
     risk_lambda2: NonNegFloat = 1.0
     risk_d_crit_m: PosFloat = 0.5
@@ -350,7 +357,7 @@ class MetricsConfig(Strict):
 
 # --------------------------------------------------------------------------- network
 class NetworkConfig(Strict):
-    """Zenoh settings of one process (DESIGN.md sections 1-3): client of its host's router,
+    """Zenoh settings of one process (docs/design.md sections 1-3): client of its host's router,
     multicast scouting off, explicit endpoints, a short lease so a dead or frozen process is
     noticed within about two leases."""
 
@@ -366,6 +373,14 @@ class NetworkConfig(Strict):
     # the mission ends when the world declares it done; a world that vanished without doing so
     # (killed, or this host cut off) ends it for the others after this long
     world_gone_s: PosFloat = 15.0
+
+
+class LogConfig(Strict):
+    """Log lines of a process (``dfcoa_net.logs``): the lowest level written, and JSON lines
+    instead of text (``--log-level``, ``--log-json``)."""
+
+    level: Literal["debug", "info", "warning", "error"] = "info"
+    json_lines: bool = False
 
 
 # --------------------------------------------------------------------------- scenario
@@ -435,59 +450,6 @@ class Scenario(Strict):
         return self
 
 
-def bundled_scenarios() -> dict[str, Path]:
-    """The scenario files shipped in ``dfcoa_net.configs`` (the repository's ``configs/``)."""
-    from importlib import resources
-
-    root = Path(str(resources.files("dfcoa_net.configs")))
-    return {p.stem: p for p in sorted(root.glob("*.toml"))}
-
-
-def resolve_scenario(name_or_path: str | Path) -> Path:
-    """A bundled scenario name (``scenario1``) or a path to a TOML file."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        return p
-    found = bundled_scenarios()
-    if str(name_or_path) in found:
-        return found[str(name_or_path)]
-    raise ConfigError(f"{name_or_path}: no such scenario file, and not a bundled scenario "
-                      f"(bundled: {', '.join(found) or 'none'})")
-
-
-def format_validation_error(source: str, err: ValidationError) -> str:
-    lines = []
-    for e in err.errors():
-        loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
-        lines.append(f"{source}: {loc}: {e['msg']}")
-    return "\n".join(lines)
-
-
-def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
-    """Read and validate a scenario TOML; returns the model and the file's directory.
-
-    Raises ``ConfigError`` naming the file, the field and the reason.
-    """
-    p = Path(path)
-    try:
-        raw = tomllib.loads(p.read_text())
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{p}: file not found") from exc
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read ({exc.strerror})") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML ({exc})") from exc
-    raw.setdefault("name", p.stem)
-    try:
-        sc = Scenario.model_validate(raw)
-    except ValidationError as exc:
-        raise ConfigError(format_validation_error(str(p), exc)) from exc
-    if sc.map.path and not Path(sc.map.path).is_absolute():
-        # resolve now, so a resolved scenario written into a run directory still finds its map
-        sc = sc.with_overrides(**{"map.path": str((p.parent / sc.map.path).resolve())})
-    return sc, p.parent.resolve()
-
-
 # --------------------------------------------------------------------------- experiments
 class ConditionConfig(Strict):
     """One condition of a sweep: a name and the faults (``--fault`` spelling) of its runs."""
@@ -505,31 +467,8 @@ class ExperimentConfig(Strict):
     description: str = ""
     scenario: str = "scenario1"
     agents: Annotated[int, Field(ge=1, le=256)] = 4
-    mode: Literal["lockstep", "realtime"] = "realtime"
+    mode: Mode = Mode.realtime
     speed: PosFloat = 1.0
     seeds: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=1)] = [1]
     duration_s: PosFloat | None = None  # override the scenario's cap
     conditions: Annotated[list[ConditionConfig], Field(min_length=1)]
-
-
-def bundled_experiments() -> dict[str, Path]:
-    """The sweeps shipped in ``configs/experiments/`` (issue 4's figures), by name."""
-    from importlib import resources
-
-    root = Path(str(resources.files("dfcoa_net.configs"))) / "experiments"
-    return {p.stem: p for p in sorted(root.glob("*.toml"))}
-
-
-def load_experiment(path: str | Path) -> ExperimentConfig:
-    """Read and validate an experiment TOML; ``ConfigError`` names the file, field, reason."""
-    p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{p}: file not found") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML ({exc})") from exc
-    try:
-        return ExperimentConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(format_validation_error(str(p), exc)) from exc

@@ -1,106 +1,194 @@
-"""The plain data that flows between the pure cores: sensors, VL state, commands, status, truth.
+"""The plain data that flows between the pure cores, and the wire messages that carry it.
 
 These frozen dataclasses are what the world, leader and agent *step* functions consume and
-produce. The network layer (next milestone) will encode exactly these, so the in-process engine and
-the multi-process system run the same code on the same values.
+produce. Each is also a wire message (docs/design.md section 2): ``@message`` names its kind and
+every field declares, once, its wire type and value checks (``dfcoa_net.net.schema``), from which
+``dfcoa_net.net.messages`` encodes and strictly decodes it and the MCAP recording writes its
+schema. So the in-process engine and the multi-process system run the same code on the same
+values.
 
-Conventions: SI units, angles CCW from +x wrapped to (-pi, pi]; poses are float64 ``(3,)``
-``[x, y, theta]``; twists ``(2,)`` ``[v, omega]``. LiDAR ranges are float32; a beam with no return
-inside ``range_max_m`` is ``+inf`` and a dropped beam is ``nan`` (REP-117).
+Conventions (``dfcoa_net.geometry``): SI units, angles CCW from +x wrapped to (-pi, pi]; poses
+are float64 ``(3,)`` ``[x, y, theta]``; twists ``(2,)`` ``[v, omega]``. LiDAR ranges are
+float32; a beam with no return inside ``range_max_m`` is ``+inf`` and a dropped beam is ``nan``
+(REP-117).
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from dfcoa_net.net.schema import (
+    TWO_PI,
+    Array,
+    Bool,
+    Finite,
+    Float,
+    Int,
+    Invalid,
+    NanOr,
+    OneOf,
+    Poses,
+    Ranges,
+    Ref,
+    Rows,
+    Text,
+    Word,
+    message,
+    wire,
+)
 
-def wrap_angle(a):
-    """Wrap to (-pi, pi]. Works on scalars and arrays."""
-    if isinstance(a, (float, int)):
-        # one number (np.float64 is a float): Python's float % is np.mod's floor modulo, the
-        # same operations at a fraction of numpy's per-call cost
-        w = (a + math.pi) % (2.0 * math.pi) - math.pi
-        return math.pi if w == -math.pi else float(w)
-    w = np.mod(np.asarray(a, dtype=float) + np.pi, 2 * np.pi) - np.pi
-    w = np.where(w == -np.pi, np.pi, w)
-    return float(w) if np.ndim(w) == 0 else w
+# an agent's modes (docs/design.md section 6), the values of ``AgentStatus.mode``
+MODES = ("formation", "avoid", "safe_stop", "no_leader", "lost")
+EVENT_PHASES = ("start", "end", "down", "up", "takeover", "restart")
+COLLISION_KINDS = ("map", "robot")
+
+F8, F4, B1 = "<f8", "<f4", "|b1"
+TICK = Int()
+AGENT_ID = Int(1, "max_agents")
+SECONDS = Float(0)
+ANGLE = Float(-TWO_PI, TWO_PI)
+POSE = Array(F8, (3,), Poses("max_abs_m"))
+TWIST = Array(F8, (2,), Finite("max_abs_rate"))  # also wheel speeds
 
 
-def wrap_angle_scalar(a: float) -> float:
-    """``wrap_angle`` for one float, at math-module speed (for per-step scalar code)."""
-    w = math.remainder(a, 2.0 * math.pi)
-    return math.pi if w == -math.pi else w
+@message("clock")
+@dataclass(frozen=True)
+class Clock:
+    tick: int = wire(TICK)
+    sim_time_s: float = wire(SECONDS)
 
 
+@message("vl_state")
+@dataclass(frozen=True)
+class VLState:
+    """The virtual leader's broadcast: the only information shared by all agents."""
+
+    tick: int = wire(TICK)
+    stamp_s: float = wire(SECONDS)
+    pose: np.ndarray = wire(POSE)
+    twist: np.ndarray = wire(TWIST)
+    goal_reached: bool = wire(Bool())
+    progress: float = wire(Float(0, 1))  # along the plan
+
+
+@message("vl_plan")
+@dataclass(frozen=True)
+class Plan:
+    """The VL's plan and planner statistics (``vl/plan``). It carries no tick: the leader
+    republishes the same plan periodically so a late recorder still gets it."""
+
+    waypoints: np.ndarray = wire(Array(F8, ("max_waypoints", 2), Finite("max_abs_m")))  # map
+    expanded: int = wire(Int())
+    length_m: float = wire(Float(0))
+    seconds: float = wire(Float(0))
+
+
+@message("sensors")
 @dataclass(frozen=True)
 class SensorFrame:
     """What agent ``agent_id``'s simulated hardware reports at ``tick``."""
 
-    agent_id: int
-    tick: int
-    stamp_s: float
-    angle_min_rad: float
-    angle_increment_rad: float
-    ranges_m: np.ndarray  # float32 (num_beams,)
-    odom_pose: np.ndarray  # float64 (3,), drifting wheel-odometry pose
-    wheel_speeds_radps: np.ndarray  # float64 (2,), [left, right]
+    agent_id: int = wire(AGENT_ID)
+    tick: int = wire(TICK)
+    stamp_s: float = wire(SECONDS)
+    angle_min_rad: float = wire(ANGLE)
+    angle_increment_rad: float = wire(ANGLE)
+    ranges_m: np.ndarray = wire(Array(F4, ((1, "max_beams"),), Ranges()))  # (num_beams,)
+    odom_pose: np.ndarray = wire(POSE)  # drifting wheel-odometry pose
+    wheel_speeds_radps: np.ndarray = wire(TWIST)  # [left, right]
 
     def beam_angles(self) -> np.ndarray:
         """Beam angles in the robot frame."""
         return self.angle_min_rad + self.angle_increment_rad * np.arange(len(self.ranges_m))
 
 
-@dataclass(frozen=True)
-class VLState:
-    """The virtual leader's broadcast: the only information shared by all agents."""
-
-    tick: int
-    stamp_s: float
-    pose: np.ndarray  # (3,)
-    twist: np.ndarray  # (2,)
-    goal_reached: bool
-    progress: float  # 0..1 along the plan
-
-
+@message("cmd")
 @dataclass(frozen=True)
 class Command:
-    agent_id: int
-    tick: int  # the tick whose sensors this command answers
-    seq: int
-    v_mps: float
-    w_radps: float
-    compute_s: float = 0.0
+    agent_id: int = wire(AGENT_ID)
+    tick: int = wire(TICK)  # the tick whose sensors this command answers
+    seq: int = wire(Int())
+    v_mps: float = wire(Float(mag="max_abs_rate"))
+    w_radps: float = wire(Float(mag="max_abs_rate"))
+    compute_s: float = wire(SECONDS, default=0.0)
 
 
+def _check_status(m: AgentStatus) -> None:
+    # MCL symmetrises its covariance; allow rounding, not a different matrix
+    cov = m.cov
+    if np.max(np.abs(cov - cov.T)) > 1e-9 * max(1.0, float(np.max(np.abs(cov)))):
+        raise Invalid("value", "cov is not symmetric")
+    if np.any(np.diag(cov) < 0):
+        raise Invalid("value", "cov has a negative variance")
+
+
+@message("status", check=_check_status)
 @dataclass(frozen=True)
 class AgentStatus:
-    agent_id: int
-    tick: int
-    pose_est: np.ndarray  # (3,)
-    cov: np.ndarray  # (3, 3)
-    e_x: float
-    e_y: float
-    mode: str  # formation | avoid | safe_stop | no_leader | lost
-    n_particles: int
-    neighbours: np.ndarray  # (K, 2) map-frame centres of robots seen in the scan
-    steer_rad: float  # heading chosen by the safety layer (map frame)
-    compute_s: float = 0.0
+    agent_id: int = wire(AGENT_ID)
+    tick: int = wire(TICK)
+    pose_est: np.ndarray = wire(POSE)
+    cov: np.ndarray = wire(Array(F8, (3, 3), Finite("max_abs_m", power=2)))
+    e_x: float = wire(Float(mag="max_abs_m"))
+    e_y: float = wire(Float(mag="max_abs_m"))
+    mode: str = wire(OneOf(MODES))
+    n_particles: int = wire(Int(0, "max_particles"))
+    # (K, 2) map-frame centres of robots seen in the scan
+    neighbours: np.ndarray = wire(Array(F8, ("max_neighbours", 2), Finite("max_abs_m")))
+    steer_rad: float = wire(ANGLE)  # heading chosen by the safety layer (map frame)
+    compute_s: float = wire(SECONDS, default=0.0)
 
 
+def _check_truth(m: TruthFrame) -> None:
+    n = len(m.poses)  # the fleet size
+    idx = [i for i, _ in m.collisions]
+    if any(i >= n for i in idx) or len(set(idx)) != len(idx):  # one event per robot per tick
+        raise Invalid("value", "collision index out of range or repeated")
+    if not 0 <= m.deadline_misses <= n:
+        raise Invalid("range", "deadline_misses must be in [0, N]")
+
+
+N_AGENTS = Ref("poses")  # every truth array has one row per agent
+
+
+@message("truth", check=_check_truth)
 @dataclass(frozen=True)
 class TruthFrame:
     """Ground truth after the world integrated ``tick``: held only by the world."""
 
-    tick: int
-    stamp_s: float
-    poses: np.ndarray  # (N, 3)
-    twists: np.ndarray  # (N, 2) applied [v, omega]
-    alive: np.ndarray  # (N,) bool
-    collisions: list[tuple[int, str]] = field(default_factory=list)  # (agent index, "map"|"robot")
+    tick: int = wire(TICK)
+    stamp_s: float = wire(SECONDS)
+    poses: np.ndarray = wire(Array(F8, ((1, "max_agents"), 3), Poses("max_abs_m")))  # (N, 3)
+    twists: np.ndarray = wire(Array(F8, (N_AGENTS, 2), Finite("max_abs_rate")))  # applied
+    alive: np.ndarray = wire(Array(B1, (N_AGENTS,)))
+    collisions: list[tuple[int, str]] = wire(  # (agent index, "map" | "robot")
+        Rows((Int(), OneOf(COLLISION_KINDS)), "max_agents"), default_factory=list)
     # networked runs: per agent, sensors(k) published -> cmd(k) received at the world (ms, one
     # clock, so valid across hosts; nan: no answer in time), and how many missed the deadline
-    latency_ms: np.ndarray | None = None
-    deadline_misses: int = 0
+    latency_ms: np.ndarray | None = wire(
+        Array(F8, (N_AGENTS,), NanOr(0.0, 1e7), none=float("nan")), default=None)
+    deadline_misses: int = wire(Int(), default=0)
+
+
+@message("event", order=("tick", "source", "what", "target", "phase", "t_s", "wall_s", "text"))
+@dataclass(frozen=True)
+class Event:
+    """Something that happened to the fleet (``events``): a fault's start or end (source
+    "supervisor"), a process seen going down or up (source "world"), a standby leader taking
+    over. ``tick``/``t_s``: the simulated time the source held; ``wall_s``: its Unix time (one
+    host's clock, so delays between two sources on one host are valid)."""
+
+    source: str = wire(Word())
+    what: str = wire(Word())  # a fault kind (kill, delay, ...) or "presence"
+    target: str = wire(Word())
+    phase: str = wire(OneOf(EVENT_PHASES))
+    tick: int = wire(TICK)
+    t_s: float = wire(SECONDS)
+    wall_s: float = wire(SECONDS)
+    text: str = wire(Text(200), default="")
+
+
+# every wire message, in the order of ``messages.KINDS``
+MESSAGE_TYPES = (Clock, VLState, Plan, SensorFrame, Command, AgentStatus, TruthFrame, Event)

@@ -1,5 +1,5 @@
-"""Test helpers for real Zenoh on loopback: a router process on a free port, stopped by its
-own pid, and a bounded wait."""
+"""Test helpers for real Zenoh on loopback: a router process on a free port (ready by protocol,
+stopped by its own pid), the CLI as a user runs it, and a bounded wait."""
 
 from __future__ import annotations
 
@@ -8,10 +8,13 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-from dfcoa_net.run.supervisor import stop_process
+from dfcoa_net.config import NetworkConfig
+from dfcoa_net.net.session import FleetSession
+from dfcoa_net.ops.procs import stop_process
 
 
 def free_port() -> int:
@@ -20,21 +23,42 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def router_ready(endpoint: str, proc: subprocess.Popen, timeout_s: float = 30.0) -> bool:
+    """Ready by protocol: a client session to ``endpoint`` opens and sees a router's token."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and proc.poll() is None:
+        try:
+            fs = FleetSession(NetworkConfig(connect=[endpoint]))
+        except Exception:  # noqa: BLE001 - zenoh's ZError: nobody listens there yet
+            time.sleep(0.05)
+            continue
+        try:
+            if fs.routers(0.5):
+                return True
+        finally:
+            fs.close()
+    return False
+
+
 class RouterProc:
     def __init__(self, port: int, extra: list[str] | None = None):
         self.port = port
         self.endpoint = f"tcp/127.0.0.1:{port}"
+        self.log = tempfile.TemporaryFile(mode="w+")  # a pipe nobody reads could fill up
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "dfcoa_net.cli", "router", "--listen", self.endpoint,
-             *(extra or [])], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+             *(extra or [])], stdout=self.log, stderr=subprocess.STDOUT, text=True,
             env={**os.environ, "COLUMNS": "200"})
-        line = self.proc.stdout.readline()  # blocks until "ready" or the process ends
-        if not line.startswith("ready"):
+        if not router_ready(self.endpoint, self.proc):
             self.stop()
-            raise RuntimeError(f"router did not start: {line!r} {self.proc.stderr.read()}")
+            self.log.seek(0)
+            raise RuntimeError(f"router did not start: {self.log.read()[-2000:]}")
 
     def stop(self, timeout_s: float = 20.0) -> int:
-        return stop_process(self.proc, timeout_s)
+        try:
+            return stop_process(self.proc, timeout_s)
+        finally:
+            self.log.close()
 
 
 def run_cli(*args: str, cwd, timeout_s: float = 900) -> subprocess.CompletedProcess:
@@ -73,11 +97,20 @@ def wait_for(pred, timeout_s: float = 15.0, step_s: float = 0.02) -> bool:
 def slow_scenario1(tmp_path) -> Path:
     """Scenario 1 with a leader at 0.03 m/s: about 9000 ticks to the goal, so a run is
     certainly still going when a test interrupts it (the real one simulates in under 2 s)."""
-    from dfcoa_net.config import load_scenario, resolve_scenario
-    from dfcoa_net.run.rundir import scenario_toml
+    from dfcoa_net.loader import load_scenario, resolve_scenario
+    from dfcoa_net.rundir.files import scenario_toml
 
     sc, _ = load_scenario(resolve_scenario("scenario1"))
     path = Path(tmp_path) / "slow.toml"
     path.write_text(scenario_toml(sc.with_overrides(**{"leader.desired_speed_mps": 0.03,
                                                        "duration_s": 1200.0})))
     return path
+
+
+def ticking(run_dir: Path) -> bool:
+    """The world is ticking: its clock is in the run's recording (the system is asked, not a
+    log line)."""
+    from dfcoa_net.rundir.mcap_log import read_messages
+
+    mcap = Path(run_dir) / "run.mcap"
+    return mcap.exists() and any(kind == "clock" for _t, kind, _s, _p in read_messages(mcap))

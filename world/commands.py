@@ -1,8 +1,9 @@
-"""Which twist the world applies to each UGV in a tick: the cmd_timeout defence (DESIGN.md 4).
+"""Which twist the world applies to each UGV in a tick: the cmd_timeout defence
+(docs/design.md section 4).
 
 Owns ``CommandHold``: per UGV the last command received and how many ticks ago a fresh one
-came. A UGV keeps its last command (a late or missing answer holds it, DESIGN.md section 3) until
-its agent has sent nothing for ``cmd_timeout_s``; then it brakes to rest at ``max_decel_mps2``
+came. A UGV keeps its last command (a late or missing answer holds it, docs/design.md section 3)
+until its agent has sent nothing for ``cmd_timeout_s``; then it brakes to rest at ``max_decel_mps2``
 (no turning) and stays there, an obstacle for the others, until commands come again. Pure: the
 shell reports arrivals and asks for the tick's twists.
 """

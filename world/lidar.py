@@ -1,4 +1,5 @@
-"""Simulated 2-D LiDAR of every UGV (DESIGN.md section 4; the sensor behind paper Algorithms 1, 3).
+"""Simulated 2-D LiDAR of every UGV (docs/design.md section 4; the sensor behind paper
+Algorithms 1, 3).
 
 Owns ``LidarModel``: ranges of all beams of all robots in one compiled pass, seeing the static
 map and every *other* robot's disk body (dead robots included: they stay obstacles). Also owns

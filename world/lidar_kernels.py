@@ -1,4 +1,4 @@
-"""Compiled inner loops of the world LiDAR (``world.lidar``; DESIGN.md section 4).
+"""Compiled inner loops of the world LiDAR (``world.lidar``; docs/design.md section 4).
 
 Owns the numba kernels and nothing else: ``map_ranges`` (every beam of every scanner against the
 static map) and ``body_ranges`` (the same beams against the other robots' disks). The map works
@@ -29,7 +29,7 @@ def _next_crossing(cell, forward, p0, inv_d):
 
 @njit(cache=True, inline="always")
 def _wrap(a):
-    """Angle wrapped to (-pi, pi], as ``dfcoa_net.state.wrap_angle``."""
+    """Angle wrapped to (-pi, pi], as ``dfcoa_net.geometry.wrap_angle``."""
     w = (a + math.pi) % (2.0 * math.pi) - math.pi
     return math.pi if w == -math.pi else w
 

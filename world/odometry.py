@@ -1,10 +1,11 @@
-"""Simulated wheel encoders and the drifting odometry pose they integrate (DESIGN.md section 4).
+"""Simulated wheel encoders and the drifting odometry pose they integrate (docs/design.md
+section 4).
 
 Owns ``WheelOdometry``: per robot, the true wheel increments of a tick get Gaussian encoder noise
 (``OdometryConfig``: std = wheel_noise_frac * |dphi| + wheel_noise_abs_rad, per wheel), go back
 through paper Eq. (2) and are integrated with the same exact arc as the ground truth
-(``world.kinematics``). The odometry pose starts at the true initial pose and drifts from there;
-it is what an agent's MCL motion model consumes (DESIGN.md section 6). Measured wheel speeds are
+(``world.kinematics``). The odometry pose starts at the true initial pose and drifts from there; it
+is what an agent's MCL motion model consumes (docs/design.md section 6). Measured wheel speeds are
 the noisy increments divided by dt, ordered [left, right] like ``SensorFrame.wheel_speeds_radps``.
 """
 
@@ -13,8 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from dfcoa_net.config import OdometryConfig, RobotConfig
-
-from .kinematics import compose_increment
+from dfcoa_net.geometry import compose_increment
 
 
 class WheelOdometry:

@@ -1,4 +1,5 @@
-"""The world simulation core: one clock, all UGV bodies, collisions, sensors (DESIGN.md 3-4).
+"""The world simulation core: one clock, all UGV bodies, collisions, sensors (docs/design.md
+sections 3-4).
 
 Owns ``WorldSim``, the only holder of ground truth. Per tick k the shell calls ``sense()`` (the
 LiDAR scan and odometry every live agent receives for tick k) and then ``step(cmds)``, which
@@ -8,7 +9,7 @@ odometry and returns the ``TruthFrame`` of tick k. Pure: no I/O, no network, no 
 all randomness comes from the ``np.random.Generator`` handed in, consumed in a fixed order, so a
 seed fixes the run.
 
-Collision rule (DESIGN.md section 4: contact is a collision, the move is refused, the event is
+Collision rule (docs/design.md section 4: contact is a collision, the move is refused, the event is
 recorded). A live robot that moves is refused, stays where it was and reports twist 0, when its
 new disk overlaps a blocked cell ("map"; cells outside the map count as blocked) or another
 body ("robot"). Robots are resolved in index order against the others' *current* positions
@@ -61,7 +62,6 @@ class WorldSim:
                 raise ValueError(f"disturbance for agent {d.agent}, but only {n} robots")
         self.grid = grid
         self.robot = robot
-        self.lidar_cfg = lidar
         self.disturbances = list(disturbances)
         self.dt_s = float(dt_s)
         self.rng = rng

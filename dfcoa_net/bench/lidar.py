@@ -1,4 +1,5 @@
-"""World LiDAR and world-tick benchmark (DESIGN.md section 4: one compiled pass over all beams).
+"""World LiDAR and world-tick benchmark (docs/design.md section 4: one compiled pass over all
+beams).
 
 Owns ``run_lidar_bench`` (times ``LidarModel.scan`` for several fleet sizes, a fixed-step ray
 march baseline in the same run, and one whole ``WorldSim.sense`` + ``step``), ``format_lidar_bench``

@@ -1,4 +1,4 @@
-"""MCL update-time benchmark (paper Algorithm 3 at NumBeams = 120; DESIGN.md section 6 "MCL").
+"""MCL update-time benchmark (paper Algorithm 3 at NumBeams = 120; docs/design.md section 6 "MCL").
 
 Owns ``run_mcl_bench`` (times full ``Mcl.step`` updates and the scan likelihood alone at forced
 particle counts) and ``format_mcl_bench`` (a Markdown table); ``dfcoa-net bench mcl`` runs it.

@@ -1,4 +1,5 @@
-"""Planner benchmark: improved vs classic A* vs pyastar2d (DESIGN.md section 5; paper Eq. 12-13).
+"""Planner benchmark: improved vs classic A* vs pyastar2d (docs/design.md section 5; paper
+Eq. 12-13).
 
 Owns ``run_plan_bench`` (measure) and ``format_plan_bench`` (Markdown table);
 ``dfcoa-net bench plan`` runs it.
@@ -56,7 +57,7 @@ class BenchCase:
 def scenario_case(name_or_path: str | Path) -> BenchCase:
     """A ``BenchCase`` from a scenario file (or bundled name): its map, start -> goal and back,
     at the leader's inflation and planning resolution."""
-    from ..config import load_scenario, resolve_scenario
+    from ..loader import load_scenario, resolve_scenario
     from ..maps import grid_from_config
 
     sc, base = load_scenario(resolve_scenario(name_or_path))
@@ -202,7 +203,7 @@ def format_plan_bench(rows: list[dict]) -> str:
     """Markdown table of ``run_plan_bench`` rows plus a mean-of-ratios line. Lengths and
     clearances are in cells of each map's planning grid; times are µs per plan. The columns α
     and "r from" give the improved planner's alpha and ``weight_from`` ("goal": r = |n - goal|
-    as DESIGN.md prints it; "start": r = |n - start|, Pohl's dynamic weighting)."""
+    as docs/design.md prints it; "start": r = |n - start|, Pohl's dynamic weighting)."""
     head = "| " + " | ".join(c[1] for c in _COLUMNS) + " |"
     sep = "|" + "|".join("---" for _ in _COLUMNS) + "|"
     lines = [head, sep]

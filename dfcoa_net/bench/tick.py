@@ -16,11 +16,11 @@ from dfcoa_net.maps import OccupancyGrid
 
 
 def run_tick_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float = 90.0) -> dict:
-    from dfcoa_net.run.engine import build_fleet, step_tick
+    from dfcoa_net.engine import build_fleet, step_tick
 
     n = scenario.formation.n_agents
     t_build = time.perf_counter()
-    fleet = build_fleet(scenario, grid, n, scenario.seed)
+    fleet = build_fleet(scenario, grid)
     build_s = time.perf_counter() - t_build
     names = ("leader", "sense", "agents", "world_step")
     parts: dict[str, list[float]] = {name: [] for name in (*names, "tick")}

@@ -4,7 +4,9 @@ For a given mode and fleet size it runs a real ``up`` (router, world, leader, re
 processes) on a scenario shortened to ``sim_s`` seconds, and reports: start-up time (supervisor
 start to the world's first tick), the run's speed against real time, loop latency
 percentiles and deadline misses (from the run's metrics.json), and the peak resident memory of
-each process. The baseline side by side is ``simulate`` of the same scenario in this process.
+each process. Start-up and speed come from the supervisor's own session: when it saw clock(0)
+and the last clock tick (no log is parsed). The baseline side by side is ``simulate`` of the
+same scenario in this process.
 """
 
 from __future__ import annotations
@@ -14,15 +16,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from dfcoa_net.config import Scenario
+from dfcoa_net.config import Mode, Scenario
 from dfcoa_net.maps import OccupancyGrid
 
 
-def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, lockstep: bool,
+def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mode,
                  speed: float = 1.0) -> dict:
-    from dfcoa_net.run.engine import run_simulation
-    from dfcoa_net.run.rundir import scenario_toml, write_atomic
-    from dfcoa_net.run.supervisor import run_up
+    from dfcoa_net.engine import run_simulation
+    from dfcoa_net.ops.request import resolve_request
+    from dfcoa_net.ops.supervisor import run_fleet
 
     sc = scenario.with_overrides(duration_s=sim_s, settle_s=0.0)
     t0 = time.perf_counter()
@@ -30,22 +32,20 @@ def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, lockstep
     sim_wall = time.perf_counter() - t0
     with tempfile.TemporaryDirectory(prefix="dfcoa-bench-") as tmp:
         run_dir = Path(tmp) / "run"
-        run_dir.mkdir()
-        write_atomic(run_dir / "scenario.toml", scenario_toml(sc))
-        t_start = time.time()
-        rc, fleet = run_up(run_dir / "scenario.toml", sc.formation.n_agents, run_dir, lockstep,
-                           speed, f"bench{int(t_start) % 100000}", echo=lambda _m: None)
-        if rc != 0:
-            raise RuntimeError(f"up failed ({rc}); logs in {run_dir}")
-        world_log = (run_dir / "logs" / "world.log").read_text().splitlines()
-        t0_line = next(ln for ln in world_log if ln.startswith("ticking:"))
-        done = next(ln for ln in world_log if ln.startswith("finished:")).split()
+        req = resolve_request(sc, grid, run_dir, mode=mode, speed=speed,
+                              fleet=f"bench{int(time.time()) % 100000}")
+        res = run_fleet(req, echo=lambda _m: None)
+        if res.rc != 0 or res.first_tick_at_s is None:
+            raise RuntimeError(f"up failed ({res.rc}); logs in {run_dir}")
         metrics = json.loads((run_dir / "metrics.json").read_text())
-        rss = {p.name: p.max_rss_kb / 1024 for p in fleet.procs}
-        cpu = {p.name: p.cpu_s for p in fleet.procs}
-    return {"agents": sc.formation.n_agents, "mode": "lockstep" if lockstep else "realtime",
-            "speed": speed, "ticks": int(done[1]), "up_wall_s": float(done[4]),
-            "startup_s": float(t0_line.split()[2]) - t_start, "sim_ticks": rec.ticks,
+        rss = {p.name: p.max_rss_kb / 1024 for p in res.procs.procs}
+        cpu = {p.name: p.cpu_s for p in res.procs.procs}
+    # the supervisor saw clock(0) and the last clock: the run between is (ticks - 1) periods
+    ticks = res.last_tick + 1
+    up_wall = (res.last_tick_at_s - res.first_tick_at_s) * ticks / max(ticks - 1, 1)
+    return {"agents": sc.formation.n_agents, "mode": mode.value, "speed": speed,
+            "ticks": ticks, "up_wall_s": up_wall,
+            "startup_s": res.first_tick_at_s - res.started_at_s, "sim_ticks": rec.ticks,
             "simulate_wall_s": sim_wall, "latency_ms": metrics["latency_ms"],
             "deadline_misses": metrics["deadline_misses"],
             "compute_ms": metrics["agent_compute_ms"], "rss_mb": rss, "cpu_s": cpu}

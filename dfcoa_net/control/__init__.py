@@ -1,6 +1,6 @@
 """Per-agent control, pure: formation geometry (Eq. 3-5, 30), the corrected formation law
 (Eq. 15-28), improved VFH* with repulsion and the safety filter (Algorithm 1, Eq. 29), and
-neighbour detection from the agent's own scan (DESIGN.md section 6); ``kernels`` holds their
+neighbour detection from the agent's own scan (docs/design.md section 6); ``kernels`` holds their
 compiled inner loops. No I/O, no Zenoh."""
 
 from dfcoa_net.control.formation import slot_offsets, slot_targets

@@ -2,7 +2,7 @@
 
 Owns the paper's formation definition (Eq. 3-5: the rectangle with theta_i = atan(w/l),
 d_i = w / (2 sin theta_i)) generalised to any N and six further shapes, and the slot target of
-Algorithm 2 / Eq. 30, p_i* = p_v + R(theta_v) s_i (DESIGN.md section 6).
+Algorithm 2 / Eq. 30, p_i* = p_v + R(theta_v) s_i (docs/design.md section 6).
 
 Conventions, shared by every shape:
 

@@ -1,5 +1,5 @@
 """Compiled inner loops of the per-agent control chain (paper Algorithm 1, Eq. 29-30;
-DESIGN.md section 6).
+docs/design.md section 6).
 
 Owns the numba kernels and nothing else: the scan-to-map transform and the endpoint
 classification / circle fit of neighbour detection (``neighbours.py``), the polar histogram,
@@ -27,7 +27,7 @@ _TWO_PI = 2.0 * math.pi
 
 @njit(cache=True, inline="always")
 def wrap_angle_kernel(a):
-    """``state.wrap_angle`` for one float inside kernels (the localization kernels use it)."""
+    """``geometry.wrap_angle`` for one float inside kernels (the localization kernels use it)."""
     # numpy's wrap_angle, operation for operation: mod(a + pi, 2 pi) - pi, with -pi -> pi
     w = (a + _PI) % _TWO_PI - _PI
     return _PI if w == -_PI else w

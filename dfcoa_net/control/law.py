@@ -1,4 +1,4 @@
-"""The corrected virtual-leader formation control law (paper Eq. 15-28; DESIGN.md section 6).
+"""The corrected virtual-leader formation control law (paper Eq. 15-28; docs/design.md section 6).
 
 Owns the error coordinates, the feedback-linearising law and its saturation. The paper's
 Eq. (26)-(27) are garbled; this module implements the derivation from Eq. (20)-(24):

@@ -1,6 +1,6 @@
 """Neighbours without communication: other UGVs found in the agent's own LiDAR scan.
 
-Owns the scan-to-map transform and the classification of scan endpoints (DESIGN.md section 6,
+Owns the scan-to-map transform and the classification of scan endpoints (docs/design.md section 6,
 "Neighbours without communication"; the agents list of Algorithm 1 comes from here):
 
 1. every valid endpoint (finite range) is put in the map frame with the pose estimate;

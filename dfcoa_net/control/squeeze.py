@@ -17,8 +17,8 @@ import numpy as np
 
 from dfcoa_net.config import FormationConfig
 from dfcoa_net.control import kernels
+from dfcoa_net.geometry import arc_poses
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.world.kinematics import arc_poses
 
 
 class SlotSqueezer:

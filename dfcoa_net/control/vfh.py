@@ -1,5 +1,5 @@
 """Improved VFH* with inter-agent repulsion (paper Algorithm 1, Eq. 29, Table 2) and the safety
-filter that wraps the formation command with it (DESIGN.md section 6).
+filter that wraps the formation command with it (docs/design.md section 6).
 
 Owns: the polar histogram (map-frame bearings, weight 1/d^2 for points within the distance
 limit, Algorithm 1 step 1), the repulsion lambda (d_safe - d) added at each neighbour's bearing
@@ -30,7 +30,7 @@ import numpy as np
 
 from dfcoa_net.config import ControllerConfig, RobotConfig, VfhConfig
 from dfcoa_net.control import kernels
-from dfcoa_net.state import wrap_angle
+from dfcoa_net.geometry import wrap_angle
 
 _TWO_PI = 2.0 * math.pi
 

@@ -1,4 +1,4 @@
-"""Localisation core: Monte Carlo localisation (paper Algorithm 3; DESIGN.md section 6 "MCL").
+"""Localisation core: Monte Carlo localisation (paper Algorithm 3; docs/design.md section 6 "MCL").
 
 Pure (no I/O, no Zenoh). ``Mcl`` is the filter an agent steps; ``LikelihoodField`` is the
 precomputed sensor model, built once per map and shareable between filters; ``motion`` and

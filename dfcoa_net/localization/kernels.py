@@ -1,4 +1,4 @@
-"""Compiled inner loops of MCL (paper Algorithm 3; DESIGN.md section 6 "MCL").
+"""Compiled inner loops of MCL (paper Algorithm 3; docs/design.md section 6 "MCL").
 
 Owns the numba kernels and nothing else: the odometry-motion update of a particle set (Thrun et
 al. table 5.6), the per-cell part of the likelihood-field scan score (section 6.4), the

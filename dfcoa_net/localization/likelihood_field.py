@@ -1,5 +1,5 @@
 """Likelihood-field LiDAR model for MCL (paper Algorithm 3 ``likelihoodFieldSensorModel``;
-DESIGN.md section 6 "MCL"; Thrun, Burgard & Fox, *Probabilistic Robotics*, section 6.4).
+docs/design.md section 6 "MCL"; Thrun, Burgard & Fox, *Probabilistic Robotics*, section 6.4).
 
 Owns ``LikelihoodField``: the per-cell log-likelihood of a beam end point, precomputed once per
 occupancy grid from its distance transform, and the vectorised evaluation of a whole scan for a

@@ -1,5 +1,5 @@
 """Monte Carlo localisation of one UGV (paper Algorithm 3, MATLAB ``monteCarloLocalization``
-semantics; DESIGN.md section 6 "MCL").
+semantics; docs/design.md section 6 "MCL").
 
 Owns ``Mcl`` (the particle filter an agent steps once per sensor frame), ``MclEstimate`` (what a
 step reports) and ``weighted_pose_stats`` (weighted mean with a circular mean for theta, and the
@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dfcoa_net.config import LidarConfig, MclConfig
+from dfcoa_net.geometry import wrap_angle, wrap_angle_scalar
 from dfcoa_net.localization import kernels
 from dfcoa_net.localization.likelihood_field import (
     LikelihoodField,
@@ -45,7 +46,6 @@ from dfcoa_net.localization.resampling import (
     low_variance_resample,
 )
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.state import wrap_angle, wrap_angle_scalar
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Odometry motion model for MCL (paper Algorithm 3 ``MotionModel.Noise``; DESIGN.md section 6
+"""Odometry motion model for MCL (paper Algorithm 3 ``MotionModel.Noise``; docs/design.md section 6
 "MCL"; Thrun, Burgard & Fox, *Probabilistic Robotics*, table 5.6).
 
 Owns the decomposition of an odometry increment into (rot1, trans, rot2) and the sampling of
@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
+from dfcoa_net.geometry import wrap_angle_scalar
 from dfcoa_net.localization import kernels
-from dfcoa_net.state import wrap_angle_scalar
 
 
 def apply_odometry_increment(pose, odom_prev, odom) -> np.ndarray:

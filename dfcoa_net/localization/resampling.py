@@ -1,5 +1,5 @@
 """Resampling for MCL: low-variance (systematic) resampling and KLD-sampling of the particle count
-(paper Algorithm 3 ``ParticleLimits`` / ``ResamplingInterval``; DESIGN.md section 6 "MCL";
+(paper Algorithm 3 ``ParticleLimits`` / ``ResamplingInterval``; docs/design.md section 6 "MCL";
 Thrun et al. table 4.4; Fox, "Adapting the sample size in particle filters through
 KLD-sampling", IJRR 2003).
 

@@ -1,4 +1,4 @@
-"""Key expressions: the one home of every Zenoh topic name (DESIGN.md section 2).
+"""Key expressions: the one home of every Zenoh topic name (docs/design.md section 2).
 
 Everything lives under ``dfcoa/{fleet}/`` so several runs can share routers. No other module
 writes a topic string; they call these functions.
@@ -72,7 +72,7 @@ def all_status(fleet: str) -> str:
 
 
 def events(fleet: str) -> str:
-    """Faults started and ended, processes seen going down and up (``messages.Event``)."""
+    """Faults started and ended, processes seen going down and up (``state.Event``)."""
     return f"{_base(fleet)}/events"
 
 
@@ -91,8 +91,27 @@ def alive(fleet: str, role: str, ident: str | int = "0") -> str:
     return f"{_base(fleet)}/alive/{role}/{ident}"
 
 
+def router_alive(zid: str) -> str:
+    """A router's liveliness token: one per router, outside every fleet (a router serves all
+    the fleets that use it). The root ``dfcoa-routers`` cannot clash with ``dfcoa/{fleet}``."""
+    if not _FLEET.match(str(zid)):
+        raise KeyExprError(f"router id {zid!r}: use letters, digits, '_' or '-'")
+    return f"{ROOT}-routers/{zid}"
+
+
+def all_routers() -> str:
+    return f"{ROOT}-routers/*"
+
+
 def all_alive(fleet: str) -> str:
     return f"{_base(fleet)}/alive/**"
+
+
+def role_alive(fleet: str, role: str) -> str:
+    """Every liveliness token of one role, e.g. the world's (``0`` and ``done``)."""
+    if role not in ROLES:
+        raise KeyExprError(f"role {role!r}: one of {', '.join(ROLES)}")
+    return f"{_base(fleet)}/alive/{role}/*"
 
 
 def parse_agent_id(key: str, fleet: str) -> int | None:

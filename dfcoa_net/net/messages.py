@@ -1,66 +1,49 @@
-"""The single home of the wire messages and their codec (DESIGN.md section 2).
+"""The wire codec (docs/design.md section 2): ``encode(msg)`` and ``decode(kind, payload)``.
 
-Every process encodes and decodes the Zenoh payloads here, and nowhere else. A message is a
-msgpack map with a schema version ``v`` and a kind ``k`` (``KINDS``); the other fields are those
-of the ``dfcoa_net.state`` dataclass it carries (plus ``Clock`` and ``Plan`` defined here). Arrays
-travel as ``{"dtype", "shape", "data"}`` with raw little-endian bytes, never as msgpack lists, so
-float64 stays float64 and float32 LiDAR ranges stay float32: ``decode_x(encode_x(m))`` is
-bit-exact, which the lockstep run needs to reproduce the in-process run (DESIGN.md section 3).
+Every process encodes and decodes the Zenoh payloads here, and nowhere else. The messages are
+the ``dfcoa_net.state`` dataclasses, each declaring its kind and its fields' wire specs
+(``dfcoa_net.net.schema``); this module interprets those declarations and holds no per-message
+code. A message is a msgpack map with a schema version ``v``, its kind ``k`` (``KINDS``) and its
+fields in declared order. Arrays travel as ``{"dtype", "shape", "data"}`` with raw little-endian
+bytes, never as msgpack lists, so float64 stays float64 and float32 LiDAR ranges stay float32:
+``decode(kind, encode(m))`` is bit-exact, which the lockstep run needs to reproduce the
+in-process run (docs/design.md section 3).
 
-Decoding treats the bytes as untrusted: msgpack limits sized per topic from ``Limits``, then a
-strict pydantic model (no coercion, no NaN/Inf, no missing or extra fields), then array and range
-checks. Every failure is a ``DecodeError(topic, reason)``. ``Freshness`` drops old and repeated
-ticks per source; ``DropCounter`` counts drops and rate-limits their logging.
+Decoding treats the bytes as untrusted: msgpack limits sized per topic from ``Limits`` and the
+declaration (``unpack_limits``), then strict checks driven by the specs (no coercion: bool is not
+an int, "1" is not a number, an int is accepted as a float; no NaN/Inf where not declared, no
+missing or extra fields), then the message's cross-field check. Every failure is a
+``DecodeError(topic, reason)`` with ``reason`` one of type, size, msgpack, version, kind, missing,
+extra, nonfinite, range, value, array, agent, invalid.
 """
 
 from __future__ import annotations
 
 import functools
+import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Annotated, Literal
 
 import msgpack
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from dfcoa_net.net.validate import (
-    MAX_INT,
-    SCHEMA_VERSION,
-    TWO_PI,
-    DecodeError,
-    DropCounter,
-    Freshness,
-    UnpackLimits,
-    check_poses,
-    check_ranges,
-    check_scalar,
-    check_values,
-    pack_array,
-    schema_error,
-    unpack,
-    unpack_array,
-)
-from dfcoa_net.state import AgentStatus, Command, SensorFrame, TruthFrame, VLState
+from dfcoa_net.net import schema as S
+from dfcoa_net.net import validate as V
+from dfcoa_net.net.validate import SCHEMA_VERSION, DecodeError, UnpackLimits
+from dfcoa_net.state import MESSAGE_TYPES
 
-__all__ = [
-    "KINDS", "MODES", "SCHEMA_VERSION", "Clock", "DecodeError", "DropCounter", "Freshness",
-    "Limits", "Plan", "decode", "decode_clock", "decode_cmd", "decode_sensors", "decode_status",
-    "decode_truth", "decode_vl_plan", "decode_vl_state", "encode", "encode_clock", "encode_cmd",
-    "encode_sensors", "encode_status", "encode_truth", "encode_vl_plan", "encode_vl_state",
-    "Event", "EVENT_PHASES", "decode_event", "encode_event", "unpack_limits",
-]
+__all__ = ["DEFAULT_LIMITS", "KINDS", "SCHEMA_VERSION", "TYPES", "DecodeError", "Limits",
+           "decode", "encode", "unpack_limits"]
 
-KINDS = ("clock", "vl_state", "vl_plan", "sensors", "cmd", "status", "truth", "event")
-# the agent's modes (DESIGN.md section 6; dfcoa_net.agent.MODES, checked equal by a test).
-# Kept here so decoding does not import the agent's whole control stack.
-MODES = ("formation", "avoid", "safe_stop", "no_leader", "lost")
-F8, F4, B1 = "<f8", "<f4", "|b1"
+TYPES: dict[str, type] = {cls.__wire__.kind: cls for cls in MESSAGE_TYPES}
+KINDS = tuple(TYPES)  # clock, vl_state, vl_plan, sensors, cmd, status, truth, event
 
 
 @dataclass(frozen=True)
 class Limits:
-    """What a receiver accepts; sizes the msgpack limits of every topic (``unpack_limits``)."""
+    """What a receiver accepts; the specs' named bounds, and the msgpack limits of every topic
+    (``unpack_limits``)."""
 
     max_agents: int = 256  # FormationConfig.n_agents allows up to 256
     max_beams: int = 4096
@@ -70,383 +53,250 @@ class Limits:
     max_abs_m: float = 1e6  # positions and errors: far outside any map, far inside overflow
     max_abs_rate: float = 1e3  # speeds (m/s, rad/s, wheel rad/s)
 
+    @classmethod
+    def of(cls, scenario) -> Limits:
+        """The limits of a run of ``scenario`` (a ``dfcoa_net.config.Scenario``)."""
+        return cls(max_agents=scenario.formation.n_agents, max_beams=scenario.lidar.num_beams)
+
 
 DEFAULT_LIMITS = Limits()
 
 
-@dataclass(frozen=True)
-class Clock:
-    tick: int
-    sim_time_s: float
-
-
-@dataclass(frozen=True)
-class Plan:
-    """The VL's plan and planner statistics (``vl/plan``). It carries no tick: the leader
-    republishes the same plan periodically so a late recorder still gets it."""
-
-    waypoints: np.ndarray  # (K, 2) float64, map frame
-    expanded: int
-    length_m: float
-    seconds: float
-
-
-EVENT_PHASES = ("start", "end", "down", "up", "takeover", "restart")
-
-
-@dataclass(frozen=True)
-class Event:
-    """Something that happened to the fleet (``events``): a fault's start or end (source
-    "supervisor"), a process seen going down or up (source "world"), a standby leader taking
-    over. ``tick``/``t_s``: the simulated time the source held; ``wall_s``: its Unix time (one
-    host's clock, so delays between two sources on one host are valid)."""
-
-    source: str
-    what: str  # a fault kind (kill, delay, ...) or "presence"
-    target: str
-    phase: str
-    tick: int
-    t_s: float
-    wall_s: float
-    text: str = ""
-
-
-# --------------------------------------------------------------------------- wire models
-Int = Annotated[int, Field(ge=0, le=MAX_INT)]
-AgentId = Annotated[int, Field(ge=1, le=MAX_INT)]  # the upper bound is Limits.max_agents
-NonNeg = Annotated[float, Field(ge=0)]
-Angle = Annotated[float, Field(ge=-TWO_PI, le=TWO_PI)]
-
-
-class _Wire(BaseModel):
-    # strict: no coercion (bool is not an int, "1" is not a number; an int is accepted as a float)
-    model_config = ConfigDict(strict=True, extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-class WireArray(_Wire):
-    dtype: str
-    shape: tuple[int, ...]
-    data: bytes
-
-
-class _Msg(_Wire):
-    v: int
-    k: str
-
-
-class _Ticked(_Msg):
-    tick: Int
-
-
-class ClockMsg(_Ticked):
-    sim_time_s: NonNeg
-
-
-class VLStateMsg(_Ticked):
-    stamp_s: NonNeg
-    pose: WireArray
-    twist: WireArray
-    goal_reached: bool
-    progress: Annotated[float, Field(ge=0, le=1)]
-
-
-class PlanMsg(_Msg):
-    waypoints: WireArray
-    expanded: Int
-    length_m: NonNeg
-    seconds: NonNeg
-
-
-class SensorsMsg(_Ticked):
-    agent_id: AgentId
-    stamp_s: NonNeg
-    angle_min_rad: Angle
-    angle_increment_rad: Angle
-    ranges_m: WireArray
-    odom_pose: WireArray
-    wheel_speeds_radps: WireArray
-
-
-class CmdMsg(_Ticked):
-    agent_id: AgentId
-    seq: Int
-    v_mps: float
-    w_radps: float
-    compute_s: NonNeg
-
-
-class StatusMsg(_Ticked):
-    agent_id: AgentId
-    pose_est: WireArray
-    cov: WireArray
-    e_x: float
-    e_y: float
-    mode: Literal[MODES]
-    n_particles: Int
-    neighbours: WireArray
-    steer_rad: Angle
-    compute_s: NonNeg
-
-
-class TruthMsg(_Ticked):
-    stamp_s: NonNeg
-    poses: WireArray
-    twists: WireArray
-    alive: WireArray
-    collisions: tuple[tuple[Int, Literal["map", "robot"]], ...]
-    latency_ms: WireArray
-    deadline_misses: Int
-
-
-Word = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,32}$")]
-
-
-class EventMsg(_Ticked):
-    source: Word
-    what: Word
-    target: Word
-    phase: Literal[EVENT_PHASES]
-    t_s: NonNeg
-    wall_s: NonNeg
-    text: Annotated[str, Field(max_length=200)]
-
-
-MODELS: dict[str, type[_Msg]] = dict(zip(KINDS, (
-    ClockMsg, VLStateMsg, PlanMsg, SensorsMsg, CmdMsg, StatusMsg, TruthMsg, EventMsg),
-    strict=True))
-
-
-@functools.lru_cache(maxsize=256)  # per (kind, limits): computed once, looked up per message
-def unpack_limits(kind: str, limits: Limits = DEFAULT_LIMITS) -> UnpackLimits:
-    """msgpack limits for ``kind``: the largest bin of its arrays, its field count, its longest
-    list (a shape, or the truth's collisions) and a total just above the largest valid message."""
-    L = limits
-    bins = {"clock": (), "vl_state": (24, 16), "vl_plan": (16 * L.max_waypoints,),
-            "sensors": (4 * L.max_beams, 24, 16), "cmd": (),
-            "status": (24, 72, 16 * L.max_neighbours),
-            "truth": (24 * L.max_agents, 16 * L.max_agents, L.max_agents,
-                      8 * L.max_agents), "event": ()}[kind]
-    n_fields = len(MODELS[kind].model_fields)
-    n_list = max(2, L.max_agents) if kind == "truth" else 2
-    overhead = 64 * n_fields + (16 * L.max_agents if kind == "truth" else 0)
-    max_str = 200 if kind == "event" else 32
-    return UnpackLimits(max_buffer_size=sum(bins) + overhead + 256 + 4 * max_str,
-                        max_bin_len=max(bins or (0,)), max_str_len=max_str,
-                        max_array_len=n_list, max_map_len=max(n_fields, 3))
+def _bound(b, L: Limits):
+    return getattr(L, b) if isinstance(b, str) else b
 
 
 # --------------------------------------------------------------------------- encoding
-def _pack(kind: str, **fields) -> bytes:
-    # use_single_float=False: Python floats go out as float64, exactly
-    return msgpack.packb({"v": SCHEMA_VERSION, "k": kind, **fields}, use_bin_type=True,
-                         use_single_float=False)
+Encoder = Callable[[object, object], object]  # (field value, message) -> msgpack value
 
 
-def encode_clock(tick: int, sim_time_s: float) -> bytes:
-    return _pack("clock", tick=int(tick), sim_time_s=float(sim_time_s))
+def _encoder(spec: S.Spec) -> Encoder:
+    match spec:
+        case S.Int():
+            return lambda x, _m: int(x)
+        case S.Float():
+            return lambda x, _m: float(x)
+        case S.Bool():
+            return lambda x, _m: bool(x)
+        case S.Text():  # the unpack limit counts bytes: cut there, not inside a character
+            return lambda x, _m: str(x).encode()[: spec.max_len].decode(errors="ignore")
+        case S.Word() | S.OneOf():
+            return lambda x, _m: str(x)
+        case S.Rows():
+            cols = [_encoder(c) for c in spec.columns]
+            return lambda x, m: [[f(v, m) for f, v in zip(cols, row, strict=True)] for row in x]
+        case S.Array():
+            return functools.partial(_encode_array, spec, _points(spec))
+    raise TypeError(f"no encoding for {spec!r}")
 
 
-def encode_vl_state(m: VLState) -> bytes:
-    return _pack("vl_state", tick=int(m.tick), stamp_s=float(m.stamp_s),
-                 pose=pack_array(m.pose, F8), twist=pack_array(m.twist, F8),
-                 goal_reached=bool(m.goal_reached), progress=float(m.progress))
+def _points(spec: S.Array) -> bool:
+    """A list of points: a variable first dim, then exact ones (reshaped when encoding)."""
+    return len(spec.shape) > 1 and not isinstance(spec.shape[0], int) and all(
+        isinstance(d, int) for d in spec.shape[1:])
 
 
-def encode_vl_plan(waypoints, expanded: int, length_m: float, seconds: float) -> bytes:
-    wp = np.asarray(waypoints, dtype=float).reshape(-1, 2)
-    return _pack("vl_plan", waypoints=pack_array(wp, F8), expanded=int(expanded),
-                 length_m=float(length_m), seconds=float(seconds))
+def _encode_array(spec: S.Array, points: bool, x, msg) -> dict:
+    if x is None and spec.none is not None:
+        shape = [d if isinstance(d, int) else np.shape(getattr(msg, d.field))[d.axis]
+                 for d in spec.shape]
+        x = np.full(shape, spec.none)
+    elif points:
+        x = np.asarray(x, dtype=spec.dtype).reshape(-1, *spec.shape[1:])
+    return V.pack_array(x, spec.dtype)
 
 
-def encode_sensors(m: SensorFrame) -> bytes:
-    return _pack("sensors", agent_id=int(m.agent_id), tick=int(m.tick), stamp_s=float(m.stamp_s),
-                 angle_min_rad=float(m.angle_min_rad),
-                 angle_increment_rad=float(m.angle_increment_rad),
-                 ranges_m=pack_array(m.ranges_m, F4), odom_pose=pack_array(m.odom_pose, F8),
-                 wheel_speeds_radps=pack_array(m.wheel_speeds_radps, F8))
-
-
-def encode_cmd(m: Command) -> bytes:
-    return _pack("cmd", agent_id=int(m.agent_id), tick=int(m.tick), seq=int(m.seq),
-                 v_mps=float(m.v_mps), w_radps=float(m.w_radps), compute_s=float(m.compute_s))
-
-
-def encode_status(m: AgentStatus) -> bytes:
-    nb = np.asarray(m.neighbours, dtype=float).reshape(-1, 2)
-    return _pack("status", agent_id=int(m.agent_id), tick=int(m.tick),
-                 pose_est=pack_array(m.pose_est, F8), cov=pack_array(m.cov, F8),
-                 e_x=float(m.e_x), e_y=float(m.e_y), mode=str(m.mode),
-                 n_particles=int(m.n_particles), neighbours=pack_array(nb, F8),
-                 steer_rad=float(m.steer_rad), compute_s=float(m.compute_s))
-
-
-def encode_truth(m: TruthFrame) -> bytes:
-    return _pack("truth", tick=int(m.tick), stamp_s=float(m.stamp_s),
-                 poses=pack_array(m.poses, F8), twists=pack_array(m.twists, F8),
-                 alive=pack_array(m.alive, B1),
-                 collisions=[[int(i), str(kind)] for i, kind in m.collisions],
-                 latency_ms=pack_array(np.full(len(m.poses), np.nan) if m.latency_ms is None
-                                       else m.latency_ms, F8),
-                 deadline_misses=int(m.deadline_misses))
-
-
-def encode_event(e: Event) -> bytes:
-    return _pack("event", tick=int(e.tick), source=str(e.source), what=str(e.what),
-                 target=str(e.target), phase=str(e.phase), t_s=float(e.t_s),
-                 wall_s=float(e.wall_s), text=str(e.text)[:200])
-
-
-_ENCODERS: dict[type, Callable[..., bytes]] = {
-    VLState: encode_vl_state, SensorFrame: encode_sensors, Command: encode_cmd,
-    AgentStatus: encode_status, TruthFrame: encode_truth,
-    Clock: lambda c: encode_clock(c.tick, c.sim_time_s),
-    Plan: lambda p: encode_vl_plan(p.waypoints, p.expanded, p.length_m, p.seconds),
-    Event: encode_event,
-}
+_ENCODERS = {cls: (cls.__wire__.kind, tuple((name, _encoder(spec))
+                                             for name, spec in cls.__wire__.fields))
+             for cls in MESSAGE_TYPES}
 
 
 def encode(msg) -> bytes:
-    """Encode any message object (``Clock``, ``Plan`` or a ``dfcoa_net.state`` dataclass)."""
-    return _ENCODERS[type(msg)](msg)
+    """The payload of any message object (a ``dfcoa_net.state`` dataclass with a kind)."""
+    kind, encoders = _ENCODERS[type(msg)]
+    out = {"v": SCHEMA_VERSION, "k": kind}
+    for name, enc in encoders:
+        out[name] = enc(getattr(msg, name), msg)
+    # use_single_float=False: Python floats go out as float64, exactly
+    return msgpack.packb(out, use_bin_type=True, use_single_float=False)
 
 
 # --------------------------------------------------------------------------- decoding
-def _agent(kind: str, agent_id: int, L: Limits, expect: int | None) -> None:
-    check_scalar(kind, "agent_id", agent_id, 1, L.max_agents)
-    if expect is not None and agent_id != expect:  # e.g. a frame for agent 2 on agent 1's key
-        raise DecodeError(kind, "agent", f"agent_id {agent_id} on the key of agent {expect}")
+Decoder = Callable[[object, dict], object]  # (wire value, the fields decoded so far) -> value
 
 
-def _vl_state(m: VLStateMsg, L: Limits, _expect) -> VLState:
-    pose = unpack_array("vl_state", "pose", m.pose, F8, (3,))
-    twist = unpack_array("vl_state", "twist", m.twist, F8, (2,))
-    check_poses("vl_state", "pose", pose, L.max_abs_m)
-    check_values("vl_state", "twist", twist, L.max_abs_rate)
-    return VLState(m.tick, m.stamp_s, pose, twist, m.goal_reached, m.progress)
+def _decoder(kind: str, name: str, spec: S.Spec, L: Limits) -> Decoder:
+    """Checks and converts one field's wire value; named bounds resolved for ``L``."""
+    match spec:
+        case S.Int():
+            lo, hi = _bound(spec.lo, L), _bound(spec.hi, L)
+
+            def dec(x, _got):
+                if type(x) is not int:  # type(): a bool is not an int here
+                    raise DecodeError(kind, "type", f"{name}: {type(x).__name__}, not an int")
+                V.check_scalar(kind, name, x, lo, hi)
+                return x
+        case S.Float():
+            mag = math.inf if spec.mag is None else _bound(spec.mag, L)
+            lo, hi = max(_bound(spec.lo, L), -mag), min(_bound(spec.hi, L), mag)
+
+            def dec(x, _got):
+                if type(x) is not float:
+                    if type(x) is not int:
+                        raise DecodeError(kind, "type", f"{name}: {type(x).__name__}, not a number")
+                    x = float(x)
+                if not math.isfinite(x):
+                    raise DecodeError(kind, "nonfinite", name)
+                V.check_scalar(kind, name, x, lo, hi)
+                return x
+        case S.Bool():
+            def dec(x, _got):
+                if type(x) is not bool:
+                    raise DecodeError(kind, "type", f"{name}: {type(x).__name__}, not a bool")
+                return x
+        case S.Word():
+            word = re.compile(spec.pattern)
+
+            def dec(x, _got):
+                if type(x) is not str or not word.fullmatch(x):
+                    raise DecodeError(kind, "type", f"{name}: not a word ({spec.pattern})")
+                return x
+        case S.Text():
+            def dec(x, _got):
+                if type(x) is not str or len(x.encode()) > spec.max_len:
+                    raise DecodeError(kind, "type", f"{name}: not a str of <= {spec.max_len} "
+                                                    "bytes")
+                return x
+        case S.OneOf():
+            def dec(x, _got):
+                if type(x) is not str or x not in spec.choices:
+                    raise DecodeError(kind, "value", f"{name}: {x!r:.30} not in {spec.choices}")
+                return x
+        case S.Rows():
+            return _rows(kind, name, spec, L)
+        case S.Array():
+            return _array(kind, name, spec, L)
+        case _:
+            raise TypeError(f"no decoding for {spec!r}")
+    return dec
 
 
-def _plan(m: PlanMsg, L: Limits, _expect) -> Plan:
-    wp = unpack_array("vl_plan", "waypoints", m.waypoints, F8, ((0, L.max_waypoints), 2))
-    check_values("vl_plan", "waypoints", wp, L.max_abs_m)
-    return Plan(wp, m.expanded, m.length_m, m.seconds)
+def _rows(kind: str, name: str, spec: S.Rows, L: Limits) -> Decoder:
+    cols = [_decoder(kind, f"{name}[]", c, L) for c in spec.columns]
+    width, max_len = len(cols), _bound(spec.max_len, L)
+
+    def dec(x, got) -> list[tuple]:
+        if type(x) is not tuple:  # msgpack lists arrive as tuples (use_list=False)
+            raise DecodeError(kind, "type", f"{name}: {type(x).__name__}, not a list")
+        if len(x) > max_len:
+            raise DecodeError(kind, "range", f"{name}: {len(x)} rows > {max_len}")
+        if not all(type(row) is tuple and len(row) == width for row in x):
+            raise DecodeError(kind, "type", f"{name}: rows must be lists of {width}")
+        return [tuple(f(v, got) for f, v in zip(cols, row, strict=True)) for row in x]
+    return dec
 
 
-def _sensors(m: SensorsMsg, L: Limits, expect) -> SensorFrame:
-    _agent("sensors", m.agent_id, L, expect)
-    ranges = unpack_array("sensors", "ranges_m", m.ranges_m, F4, ((1, L.max_beams),))
-    check_ranges("sensors", "ranges_m", ranges)
-    odom = unpack_array("sensors", "odom_pose", m.odom_pose, F8, (3,))
-    check_poses("sensors", "odom_pose", odom, L.max_abs_m)
-    wheels = unpack_array("sensors", "wheel_speeds_radps", m.wheel_speeds_radps, F8, (2,))
-    check_values("sensors", "wheel_speeds_radps", wheels, L.max_abs_rate)
-    return SensorFrame(m.agent_id, m.tick, m.stamp_s, m.angle_min_rad, m.angle_increment_rad,
-                       ranges, odom, wheels)
+def _array(kind: str, name: str, spec: S.Array, L: Limits) -> Decoder:
+    # exact ints and (lo, hi) ranges; a Ref is resolved per message, from the field it names
+    shape = tuple(d if isinstance(d, int | S.Ref) else
+                  (0, getattr(L, d)) if isinstance(d, str) else
+                  (_bound(d[0], L), _bound(d[1], L)) for d in spec.shape)
+    refs = any(isinstance(d, S.Ref) for d in shape)
+    match spec.values:  # check(a) raises a DecodeError
+        case S.Finite(bound=b, power=p):
+            check = functools.partial(V.check_values, kind, name, bound=_bound(b, L) ** p)
+        case S.Poses(bound=b):
+            check = functools.partial(V.check_poses, kind, name, bound_m=_bound(b, L))
+        case S.Ranges():
+            check = functools.partial(V.check_ranges, kind, name)
+        case S.NanOr(lo=lo, hi=hi):
+            check = functools.partial(V.check_nan_or, kind, name, lo=lo, hi=hi)
+        case _:
+            check = None
+
+    def dec(x, got) -> np.ndarray:
+        want = tuple(got[d.field].shape[d.axis] if isinstance(d, S.Ref) else d
+                     for d in shape) if refs else shape
+        a = V.unpack_array(kind, name, x, spec.dtype, want)
+        if check is not None:
+            check(a)
+        return a
+    return dec
 
 
-def _cmd(m: CmdMsg, L: Limits, expect) -> Command:
-    _agent("cmd", m.agent_id, L, expect)
-    for name in ("v_mps", "w_radps"):
-        check_scalar("cmd", name, getattr(m, name), -L.max_abs_rate, L.max_abs_rate)
-    return Command(m.agent_id, m.tick, m.seq, m.v_mps, m.w_radps, m.compute_s)
+@functools.lru_cache(maxsize=256)  # per (kind, limits): compiled once, looked up per message
+def _compiled(kind: str, L: Limits) -> tuple[UnpackLimits, dict, tuple[tuple[str, Decoder]]]:
+    fields = TYPES[kind].__wire__.fields
+    keys = dict.fromkeys(("v", "k", *(name for name, _ in fields)))
+    return (unpack_limits(kind, L), keys,
+            tuple((name, _decoder(kind, name, spec, L)) for name, spec in fields))
 
 
-def _status(m: StatusMsg, L: Limits, expect) -> AgentStatus:
-    _agent("status", m.agent_id, L, expect)
-    pose = unpack_array("status", "pose_est", m.pose_est, F8, (3,))
-    check_poses("status", "pose_est", pose, L.max_abs_m)
-    cov = unpack_array("status", "cov", m.cov, F8, (3, 3))
-    check_values("status", "cov", cov, L.max_abs_m**2)
-    # MCL symmetrises its covariance; allow rounding, not a different matrix
-    if np.max(np.abs(cov - cov.T)) > 1e-9 * max(1.0, float(np.max(np.abs(cov)))):
-        raise DecodeError("status", "value", "cov is not symmetric")
-    if np.any(np.diag(cov) < 0):
-        raise DecodeError("status", "value", "cov has a negative variance")
-    for name in ("e_x", "e_y"):
-        check_scalar("status", name, getattr(m, name), -L.max_abs_m, L.max_abs_m)
-    check_scalar("status", "n_particles", m.n_particles, 0, L.max_particles)
-    nb = unpack_array("status", "neighbours", m.neighbours, F8, ((0, L.max_neighbours), 2))
-    check_values("status", "neighbours", nb, L.max_abs_m)
-    return AgentStatus(m.agent_id, m.tick, pose, cov, m.e_x, m.e_y, m.mode, m.n_particles, nb,
-                       m.steer_rad, m.compute_s)
+def _decode(kind: str, data, L: Limits, agent_id: int | None):
+    lim, keys, decoders = _compiled(kind, L)
+    obj = V.unpack(kind, data, lim)
+    V.check_keys(kind, obj, keys)
+    got: dict = {}
+    for name, dec in decoders:
+        got[name] = dec(obj[name], got)
+    if agent_id is not None and got.get("agent_id", agent_id) != agent_id:
+        # e.g. a frame for agent 2 on agent 1's key
+        raise DecodeError(kind, "agent", f"agent_id {got['agent_id']} on the key of {agent_id}")
+    cls = TYPES[kind]
+    msg = cls(**got)
+    if cls.__wire__.check is not None:
+        cls.__wire__.check(msg)
+    return msg
 
 
-def _truth(m: TruthMsg, L: Limits, _expect) -> TruthFrame:
-    poses = unpack_array("truth", "poses", m.poses, F8, ((1, L.max_agents), 3))
-    n = poses.shape[0]  # the fleet size; every other array must agree with it
-    check_poses("truth", "poses", poses, L.max_abs_m)
-    twists = unpack_array("truth", "twists", m.twists, F8, (n, 2))
-    check_values("truth", "twists", twists, L.max_abs_rate)
-    alive = unpack_array("truth", "alive", m.alive, B1, (n,))
-    idx = [i for i, _ in m.collisions]
-    if any(i >= n for i in idx) or len(set(idx)) != len(idx):  # one event per robot per tick
-        raise DecodeError("truth", "value", "collision index out of range or repeated")
-    lat = unpack_array("truth", "latency_ms", m.latency_ms, F8, (n,))
-    if not np.all(np.isnan(lat) | ((lat >= 0) & (lat <= 1e7))):
-        raise DecodeError("truth", "range", "latency_ms must be nan or in [0, 1e7]")
-    if not 0 <= m.deadline_misses <= n:
-        raise DecodeError("truth", "range", "deadline_misses must be in [0, N]")
-    return TruthFrame(m.tick, m.stamp_s, poses, twists, alive, [tuple(c) for c in m.collisions],
-                      lat, int(m.deadline_misses))
-
-
-_BUILDERS = dict(zip(KINDS[1:-1], (_vl_state, _plan, _sensors, _cmd, _status, _truth),
-                     strict=True))
-
-
-def decode(kind: str, data: bytes, limits: Limits = DEFAULT_LIMITS, *,
+def decode(kind: str, payload: bytes, limits: Limits = DEFAULT_LIMITS, *,
            agent_id: int | None = None):
-    """Decode a ``kind`` payload (``KINDS``) received from the network; raises ``DecodeError``
-    and nothing else. ``agent_id``: for per-agent keys, the id the key names (the payload must
-    agree)."""
-    if kind not in MODELS:
+    """Decode a ``kind`` payload (``KINDS``) received from the network into its dataclass;
+    raises ``DecodeError`` and nothing else. ``agent_id``: for per-agent keys, the id the key
+    names (the payload must agree)."""
+    if not isinstance(kind, str) or kind not in TYPES:
         raise DecodeError(str(kind)[:20], "kind", "unknown topic")
     try:
-        obj = unpack(kind, data, unpack_limits(kind, limits))
-        try:
-            m = MODELS[kind].model_validate(obj)
-        except ValidationError as exc:
-            raise schema_error(kind, exc) from None
-        if kind == "clock":
-            return Clock(m.tick, m.sim_time_s)
-        if kind == "event":
-            return Event(m.source, m.what, m.target, m.phase, m.tick, m.t_s, m.wall_s, m.text)
-        return _BUILDERS[kind](m, limits, agent_id)
+        return _decode(kind, payload, limits, agent_id)
     except DecodeError:
         raise
+    except S.Invalid as exc:  # a declared cross-field check
+        raise DecodeError(kind, exc.reason, exc.detail) from None
     except Exception as exc:  # noqa: BLE001 - a check that failed unexpectedly still only drops
         raise DecodeError(kind, "invalid", f"{type(exc).__name__}: {exc}"[:200]) from None
 
 
-def decode_clock(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Clock:
-    return decode("clock", data, limits)
+# --------------------------------------------------------------------------- msgpack limits
+def _max_dim(d, fields: dict, L: Limits) -> int:
+    if isinstance(d, S.Ref):
+        return _max_dim(fields[d.field].shape[d.axis], fields, L)
+    if isinstance(d, tuple):
+        return _bound(d[1], L)
+    return _bound(d, L)
 
 
-def decode_vl_state(data: bytes, limits: Limits = DEFAULT_LIMITS) -> VLState:
-    return decode("vl_state", data, limits)
+def _row_bytes(spec: S.Rows) -> int:
+    """The largest packed row: a list header, then per column an int or float (9 bytes), a
+    bool (1) or a fixstr (1 + length)."""
+    sizes = {S.Int: 9, S.Float: 9, S.Bool: 1, S.Word: 33}
+    return 1 + sum(sizes.get(type(c)) or 1 + max(map(len, c.choices)) for c in spec.columns)
 
 
-def decode_vl_plan(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Plan:
-    return decode("vl_plan", data, limits)
-
-
-def decode_sensors(data: bytes, limits: Limits = DEFAULT_LIMITS,
-                   agent_id: int | None = None) -> SensorFrame:
-    return decode("sensors", data, limits, agent_id=agent_id)
-
-
-def decode_cmd(data: bytes, limits: Limits = DEFAULT_LIMITS,
-               agent_id: int | None = None) -> Command:
-    return decode("cmd", data, limits, agent_id=agent_id)
-
-
-def decode_status(data: bytes, limits: Limits = DEFAULT_LIMITS,
-                  agent_id: int | None = None) -> AgentStatus:
-    return decode("status", data, limits, agent_id=agent_id)
-
-
-def decode_truth(data: bytes, limits: Limits = DEFAULT_LIMITS) -> TruthFrame:
-    return decode("truth", data, limits)
-
-
-def decode_event(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Event:
-    return decode("event", data, limits)
+@functools.lru_cache(maxsize=256)  # per (kind, limits): computed once, looked up per message
+def unpack_limits(kind: str, limits: Limits = DEFAULT_LIMITS) -> UnpackLimits:
+    """msgpack limits for ``kind``, from its declaration: the largest bin of its arrays, its
+    field count, its longest list (a shape, or ``Rows``), its longest string and a total just
+    above the largest valid message (64 bytes a field, plus its bins and rows)."""
+    L, fields = limits, dict(TYPES[kind].__wire__.fields)
+    arrays = [s for s in fields.values() if isinstance(s, S.Array)]
+    rows = [s for s in fields.values() if isinstance(s, S.Rows)]
+    bins = [np.dtype(s.dtype).itemsize * math.prod(_max_dim(d, fields, L) for d in s.shape)
+            for s in arrays]
+    n_fields = 2 + len(fields)
+    n_list = max([2, *(len(s.shape) for s in arrays),
+                  *(max(_bound(s.max_len, L), len(s.columns)) for s in rows)])
+    overhead = 64 * n_fields + sum(_bound(s.max_len, L) * _row_bytes(s) for s in rows)
+    max_str = max([32, *(s.max_len for s in fields.values() if isinstance(s, S.Text))])
+    return UnpackLimits(max_buffer_size=sum(bins) + overhead + 256 + 4 * max_str,
+                        max_bin_len=max(bins, default=0), max_str_len=max_str,
+                        max_array_len=n_list, max_map_len=max(n_fields, 3))

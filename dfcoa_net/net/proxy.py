@@ -1,7 +1,7 @@
 """``LinkProxy``: a user-space TCP proxy that injects real network faults into one process's link.
 
-DESIGN.md section 8: the ``delay`` (mean +- jitter) and ``partition`` faults act on the network,
-not on the process, and ``tc netem`` is not available on the machines this runs on. So the
+docs/design.md section 8: the ``delay`` (mean +- jitter) and ``partition`` faults act on the
+network, not on the process, and ``tc netem`` is not available on the machines this runs on. So the
 supervisor starts one ``LinkProxy`` between the faulted process and its router: the process
 connects to ``proxy.endpoint`` instead of the router's endpoint, the proxy forwards every
 connection to the router, and all of that process's Zenoh traffic passes through it. The

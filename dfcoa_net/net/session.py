@@ -1,23 +1,26 @@
-"""Zenoh sessions as every dfcoa-net process opens them (DESIGN.md sections 1-3).
+"""Zenoh sessions as every dfcoa-net process opens them (docs/design.md sections 1-3).
 
 Owns the translation of ``NetworkConfig`` into a ``zenoh.Config`` (client or router mode,
-multicast scouting off, explicit endpoints, lease near 1 s), and ``FleetSession``: the thin
-wrapper every process uses to subscribe, publish and declare its liveliness token. It records
-each declared subscription, so a test can prove what an agent listens to, and it closes with a
-timeout (zenoh-python can otherwise hang at interpreter exit).
+multicast scouting off, explicit endpoints, lease near 1 s; a router also serves its admin
+space read-only, so that tests and operators can ask it what every session declared), and
+``FleetSession``: the thin wrapper over one session to subscribe, publish, declare and watch
+liveliness tokens, and close with a timeout (zenoh-python can otherwise hang at interpreter
+exit). Process shells use it through ``dfcoa_net.net.scaffold.ProcessShell``.
 """
 
 from __future__ import annotations
 
 import json
-import signal
+import logging
 import threading
 from collections.abc import Callable
 
 import zenoh
 
 from dfcoa_net.config import NetworkConfig
-from dfcoa_net.net import keys, messages
+from dfcoa_net.net import keys
+
+_log = logging.getLogger("dfcoa.session")
 
 
 def zenoh_config(net: NetworkConfig, mode: str = "client") -> zenoh.Config:
@@ -35,31 +38,12 @@ def zenoh_config(net: NetworkConfig, mode: str = "client") -> zenoh.Config:
     if mode == "router":
         # a router must not try to reach peers it was not told about
         cfg.insert_json5("scouting/gossip/enabled", "false")
+        # read-only admin space: the router answers "which session declared what"
+        # (@/<zid>/router/subscriber/**), the ground truth of the decentralisation test
+        cfg.insert_json5("adminspace/enabled", "true")
+        cfg.insert_json5("adminspace/permissions/read", "true")
+        cfg.insert_json5("adminspace/permissions/write", "false")
     return cfg
-
-
-def stop_on_signals() -> threading.Event:
-    """An event set by SIGINT or SIGTERM: every process shell's main loop waits on it."""
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
-
-
-def decoding(kind: str, limits: messages.Limits, drops: messages.DropCounter,
-             handler: Callable[[str, object], None]) -> Callable[[str, bytes], None]:
-    """A subscription callback that decodes ``kind`` strictly and hands on only valid messages
-    (``handler(key, message)``); a bad one is counted and logged by ``drops``, never raised."""
-
-    def on_payload(key: str, payload: bytes) -> None:
-        try:
-            msg = messages.decode(kind, payload, limits)
-        except messages.DecodeError as exc:
-            drops.note(exc)
-            return
-        handler(key, msg)
-
-    return on_payload
 
 
 class FleetSession:
@@ -69,21 +53,19 @@ class FleetSession:
         self.net = net
         self.fleet = keys.check_fleet(net.fleet)
         self.session = zenoh.open(zenoh_config(net, mode))
-        self.subscriptions: list[str] = []
         self._entities: list = []
         self._closed = False
 
     def subscribe(self, key: str, callback: Callable[[str, bytes], None]):
-        """Subscribe ``callback(key, payload_bytes)``; the key is recorded in ``subscriptions``."""
+        """Subscribe ``callback(key, payload_bytes)``."""
 
         def on_sample(sample: zenoh.Sample) -> None:
             try:
                 callback(str(sample.key_expr), sample.payload.to_bytes())
-            except Exception as exc:  # noqa: BLE001 - a handler bug must not kill zenoh's thread
-                print(f"error: handler for {key} failed: {exc!r}", flush=True)
+            except Exception:  # noqa: BLE001 - a handler bug must not kill zenoh's thread
+                _log.exception("handler for %s failed", key)
 
         sub = self.session.declare_subscriber(key, on_sample)
-        self.subscriptions.append(key)
         self._entities.append(sub)
         return sub
 
@@ -99,56 +81,32 @@ class FleetSession:
         return pub
 
     def declare_alive(self, role: str, ident: str | int = "0"):
-        tok = self.session.liveliness().declare_token(keys.alive(self.fleet, role, ident))
+        return self.declare_token(keys.alive(self.fleet, role, ident))
+
+    def declare_token(self, key: str):
+        tok = self.session.liveliness().declare_token(key)
         self._entities.append(tok)
         return tok
 
-    def watch_alive(self, callback: Callable[[str, str, bool], None], history: bool = True):
-        """``callback(role, ident, alive)`` for every liveliness change on this fleet."""
+    def routers(self, timeout_s: float = 1.0) -> list[str]:
+        """The zids of the dfcoa routers reachable from this session, from their tokens."""
+        replies = self.session.liveliness().get(keys.all_routers(), timeout=timeout_s)
+        return sorted(str(r.ok.key_expr).rsplit("/", 1)[1] for r in replies if r.ok is not None)
+
+    def watch_alive(self, callback: Callable[[str, str, bool], None], role: str | None = None,
+                    history: bool = True):
+        """``callback(role, ident, alive)`` for every liveliness change of ``role``'s tokens
+        (None: every process of the fleet; an agent watches only the world's)."""
 
         def on_sample(sample: zenoh.Sample) -> None:
             parsed = keys.parse_alive(str(sample.key_expr), self.fleet)
             if parsed is not None:
                 callback(parsed[0], parsed[1], sample.kind == zenoh.SampleKind.PUT)
 
-        sub = self.session.liveliness().declare_subscriber(keys.all_alive(self.fleet), on_sample,
-                                                           history=history)
+        key = keys.all_alive(self.fleet) if role is None else keys.role_alive(self.fleet, role)
+        sub = self.session.liveliness().declare_subscriber(key, on_sample, history=history)
         self._entities.append(sub)
         return sub
-
-    def leave_with_world(self, stop: threading.Event) -> None:
-        """Set ``stop`` when the mission is over: the world declared its ``done`` token, or
-        its token has been gone for ``NetworkConfig.world_gone_s`` (it was killed, or this
-        process is cut off for good). A token lost for less (a partition, a freeze, a
-        reconnect) is not the end."""
-        gone = threading.Event()
-        back = threading.Event()
-
-        def on_alive(role: str, ident: str, up: bool) -> None:
-            if role != "world":
-                return
-            if ident == "done" and up:
-                stop.set()
-            elif ident == "0" and not up:
-                back.clear()
-                gone.set()
-            elif ident == "0" and up:
-                gone.clear()
-                back.set()
-
-        def watchdog() -> None:
-            while not stop.is_set():
-                if gone.wait(0.5) and not back.wait(self.net.world_gone_s):
-                    if gone.is_set() and not stop.is_set():
-                        print("warning: the world has gone and did not come back", flush=True)
-                        stop.set()
-
-        threading.Thread(target=watchdog, name="world-watchdog", daemon=True).start()
-        self.watch_alive(on_alive)
-
-    def declare_done(self):
-        """The world's last word: the mission is over (see ``leave_with_world``)."""
-        return self.declare_alive("world", "done")
 
     def close(self) -> bool:
         """Undeclare everything and close the session; False when zenoh did not finish in

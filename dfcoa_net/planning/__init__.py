@@ -1,4 +1,4 @@
-"""Path planning for the virtual leader (paper section 4.1, Eq. 12-13; DESIGN.md section 5).
+"""Path planning for the virtual leader (paper section 4.1, Eq. 12-13; docs/design.md section 5).
 
 Classic and improved A* on cells (``plan``, ``GridPlanner``), the world-frame wrapper the
 leader calls (``plan_world``, ``WorldPlanner``) and the pure-pursuit follower (``PurePursuit``).

@@ -1,4 +1,4 @@
-"""Classic and improved A* on a boolean grid (paper Eq. 12-13, Fig. 7; DESIGN.md section 5).
+"""Classic and improved A* on a boolean grid (paper Eq. 12-13, Fig. 7; docs/design.md section 5).
 
 Owns the planning API on cells: ``plan`` (one call), ``GridPlanner`` (one grid, many plans; it
 caches the padded mask, the o(n) fields and the clearance lookup so repeated plans on the same
@@ -12,7 +12,7 @@ orientation does not matter here (the world wrapper in ``world.py`` handles map 
 - improved: f = g + h (1 - (alpha/c2)(R - r)/R) + o, early exit once the expanded node sees the
   goal, diagonals preferred on ties, line-of-sight pruning of the result. alpha is signed: a
   negative alpha raises the heuristic weight above 1. ``weight_from`` picks what r is measured
-  from: "goal" (DESIGN.md's literal r(n) = |n - goal|, the weight ramps up towards the goal) or
+  from: "goal" (docs/design.md's literal r(n) = |n - goal|, the weight ramps up towards the goal) or
   "start" (Pohl's dynamic weighting: heavy near the start, 1 from distance R on). Measured (see
   ``dfcoa_net.bench.plan``): with "goal" only a small negative alpha ever saves nodes, and only
   on maze-like maps; a positive alpha always costs nodes; most of the saving comes from the

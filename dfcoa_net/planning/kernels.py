@@ -1,4 +1,4 @@
-"""Compiled inner loops of the grid planners (paper Eq. 12-13; DESIGN.md section 5).
+"""Compiled inner loops of the grid planners (paper Eq. 12-13; docs/design.md section 5).
 
 Owns the numba kernels and nothing else: the binary heap, the A* search shared by classic and
 improved A*, the supercover line-of-sight test and line-of-sight path pruning. Everything here
@@ -17,7 +17,7 @@ from numba import njit
 SQRT2 = math.sqrt(2.0)
 
 # Neighbour order: the four diagonals first, so that when two relaxations tie the diagonal
-# (found first, relaxation needs a strict improvement) keeps the node (DESIGN.md section 5).
+# (found first, relaxation needs a strict improvement) keeps the node (docs/design.md section 5).
 _DROW = np.array([-1, -1, 1, 1, -1, 1, 0, 0], dtype=np.int64)
 _DCOL = np.array([-1, 1, -1, 1, 0, 0, -1, 1], dtype=np.int64)
 _STEP = np.array([SQRT2] * 4 + [1.0] * 4, dtype=np.float64)
@@ -154,7 +154,7 @@ def astar(free, moves, width, start, goal, alpha_over_c2, penalty, penalty_in_g,
     f(n) = g(n) + w(n) h(n) [+ o(n)], h octile, w(n) = 1 - (alpha/c2) (R - r(n))/R with
     R = |start - goal|, r(n) = |n - weight_ref| (Euclidean, cells) and (R - r)/R clamped to
     [0, 1] (nodes farther from the reference than R would otherwise get a weight that can go
-    negative), w clamped at >= 0. ``weight_ref`` is the goal node (DESIGN.md's literal r(n):
+    negative), w clamped at >= 0. ``weight_ref`` is the goal node (docs/design.md's literal r(n):
     the weight ramps towards the goal) or the start node (Pohl's dynamic weighting: weight
     1 - alpha/c2 at the start, 1 from distance R on). ``alpha_over_c2 = 0`` and an empty
     ``penalty`` give classic A*, exactly optimal because octile is consistent. With a non-zero

@@ -1,4 +1,4 @@
-"""The obstacle term o(n) of improved A* (paper Eq. 13; DESIGN.md section 5).
+"""The obstacle term o(n) of improved A* (paper Eq. 13; docs/design.md section 5).
 
 Owns the precomputation of the field o(n) = (beta/c1) * sum_k 1/max(dist(n, O_k), eps) over the
 8-connected obstacle components O_k that lie within the influence radius of n. It is computed

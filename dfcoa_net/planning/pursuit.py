@@ -1,4 +1,4 @@
-"""Pure-pursuit path follower of the virtual leader (DESIGN.md section 5).
+"""Pure-pursuit path follower of the virtual leader (docs/design.md section 5).
 
 Owns ``PurePursuit`` with MATLAB ``controllerPurePursuit`` semantics: the robot is projected
 onto the path, searching forward only from the last projection and at most a look-ahead
@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from dfcoa_net.state import wrap_angle_scalar
+from dfcoa_net.geometry import wrap_angle_scalar
 
 
 class PurePursuit:

@@ -1,4 +1,4 @@
-"""World-frame planning for the virtual leader (DESIGN.md section 5; paper Eq. 12-13).
+"""World-frame planning for the virtual leader (docs/design.md section 5; paper Eq. 12-13).
 
 Owns the step from an ``OccupancyGrid`` in metres to a cell plan and back: inflate the map by
 the leader's ``plan_inflation_m``, optionally coarsen it to the planning resolution (a coarse

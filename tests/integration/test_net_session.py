@@ -24,7 +24,6 @@ def test_pub_sub_through_the_router(router):
         b.subscribe(keys.sensors("t1", 3), on)
         pub = a.publisher(keys.sensors("t1", 3))
         other = a.publisher(keys.sensors("t1", 4))
-        assert b.subscriptions == [keys.sensors("t1", 3)]
         # declarations propagate through the router asynchronously: publish until one arrives
         assert wait_for(lambda: (pub.put(b"hello"), len(got) > 0)[1])
         other.put(b"not for agent 3")
@@ -46,6 +45,27 @@ def test_liveliness_token_goes_with_its_session(router):
         assert wait_for(lambda: ("agent", "7", False) in events)
 
 
+def test_a_watch_on_one_role_hears_only_that_role(router):
+    # an agent watches only the world's tokens (to leave with the mission), not every process
+    net = NetworkConfig(connect=[router.endpoint], fleet="t4")
+    seen: list[tuple[str, str, bool]] = []
+    with FleetSession(net) as agent, FleetSession(net) as others:
+        agent.watch_alive(lambda role, ident, up: seen.append((role, ident, up)), role="world")
+        others.declare_alive("leader", "primary")
+        others.declare_alive("agent", 2)
+        others.declare_alive("world", "0")
+        assert wait_for(lambda: ("world", "0", True) in seen)
+        others.declare_alive("world", "done")
+        assert wait_for(lambda: ("world", "done", True) in seen)
+    assert {r for r, _i, _up in seen} == {"world"}
+
+
+def test_the_router_is_found_by_its_token(router):
+    with FleetSession(NetworkConfig(connect=[router.endpoint], fleet="t5")) as fs:
+        zids = fs.routers(2.0)
+    assert len(zids) == 1 and all(c in "0123456789abcdef" for c in zids[0])
+
+
 def test_router_stops_cleanly_on_sigint(router):
     assert router.stop() == 0
 
@@ -54,8 +74,8 @@ def test_status_lists_live_processes_with_their_last_tick(router):
     import numpy as np
 
     from dfcoa_net.net import messages
-    from dfcoa_net.run.status import fleet_status
-    from dfcoa_net.state import AgentStatus
+    from dfcoa_net.ops.status import fleet_status
+    from dfcoa_net.state import AgentStatus, Clock
 
     net = NetworkConfig(connect=[router.endpoint], fleet="t3")
     with FleetSession(net) as w, FleetSession(net) as a:
@@ -68,8 +88,8 @@ def test_status_lists_live_processes_with_their_last_tick(router):
         def chatter():
             k = 0
             while not stop.is_set():
-                clock.put(messages.encode_clock(k, k * 0.1))
-                stat.put(messages.encode_status(AgentStatus(
+                clock.put(messages.encode(Clock(k, k * 0.1)))
+                stat.put(messages.encode(AgentStatus(
                     2, k, np.zeros(3), np.eye(3) * 0.01, 0.0, 0.0, "formation", 100,
                     np.zeros((0, 2)), 0.0, 0.001)))
                 k += 1

@@ -19,10 +19,10 @@ import sys
 import time
 
 import pytest
-from netutil import run_cli, wait_for
+from netutil import run_cli, ticking, wait_for
 
-from dfcoa_net.config import load_scenario, resolve_scenario
-from dfcoa_net.run.rundir import scenario_toml
+from dfcoa_net.loader import load_scenario, resolve_scenario
+from dfcoa_net.rundir.files import load_recording, scenario_toml
 
 SPEED = "3"
 
@@ -78,10 +78,9 @@ def test_restart_an_agent_it_resumes_from_its_checkpoint(tmp_path):
     (f,) = m["faults"]
     assert f["restart_error_m"] is not None and f["restart_error_m"] <= 0.2
     # at 3x the new process's start-up (about 2 s of wall) is 6 s of sim: the 10 s bar is
-    # measured at 1x by configs/experiments/freeze-restart.toml; here it must rejoin at all
-    assert f["rejoin_s"] is not None
-    log = (tmp_path / "restart" / "logs" / "agent3.log").read_text()
-    assert "resume: checkpoint of tick" in log and "started again" in log
+    # measured at 1x by configs/experiments/freeze-restart.toml; here it must be back on its
+    # slot within start-up plus that bar, long before the VL reaches the goal (about 86 s)
+    assert f["rejoin_s"] is not None and f["rejoin_s"] <= 20.0
 
 
 @pytest.mark.slow
@@ -104,7 +103,7 @@ def test_on_failure_policy_restarts_an_agent_that_died_by_itself(tmp_path):
             assert line, seen
             seen += line
         pid = int(re.search(r"agent2 \(pid (\d+)\)", " ".join(seen.split())).group(1))
-        assert wait_for(lambda: "ticking" in (out / "logs" / "world.log").read_text(), 120.0)
+        assert wait_for(lambda: ticking(out), 120.0)
         time.sleep(5.0)
         os.kill(pid, signal.SIGKILL)
         text, _ = proc.communicate(timeout=600)
@@ -116,5 +115,8 @@ def test_on_failure_policy_restarts_an_agent_that_died_by_itself(tmp_path):
     assert proc.returncode == 0, text[-3000:]
     assert re.search(r"warning: agent2 \(pid \d+\) exited with -9; restarting it",
                      " ".join(text.split()))
-    assert "resume: checkpoint of tick" in (out / "logs" / "agent2.log").read_text()
-    assert json.loads((out / "metrics.json").read_text())["collisions"] == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["collisions"] == 0 and m["goal_reached"]
+    # the world saw agent 2 go down and come back (its presence events, in the recording)
+    ev = [(e["target"], e["phase"]) for e in load_recording(out / "arrays.npz").events]
+    assert ("agent2", "down") in ev and ("agent2", "up") in ev[ev.index(("agent2", "down")):]

@@ -4,6 +4,7 @@ because of them (the lockstep figures still equal the reference run), the drops 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import time
@@ -16,25 +17,25 @@ from netutil import RouterProc, free_port, run_cli, wait_for
 from dfcoa_net.config import NetworkConfig
 from dfcoa_net.net import keys, messages
 from dfcoa_net.net.session import FleetSession
-from dfcoa_net.state import Command, SensorFrame, TruthFrame, VLState
+from dfcoa_net.state import Clock, Command, SensorFrame, TruthFrame, VLState
 
 FLEET = "hostile"
 
 
 def _payloads(rng: np.random.Generator) -> list[bytes]:
     """One of each kind of garbage, for any topic."""
-    good_cmd = messages.encode_cmd(Command(1, 1, 0, 0.5, 0.1, 0.001))
+    good_cmd = messages.encode(Command(1, 1, 0, 0.5, 0.1, 0.001))
     return [
         rng.bytes(int(rng.integers(0, 300))),  # random
         good_cmd[: len(good_cmd) // 2],  # truncated
         b"\xdb\xff\xff\xff\xff" + b"x" * 16,  # str32 claiming 4 GiB
         b"\xc6\xff\xff\xff\xf0" + b"\x00" * 16,  # bin32 claiming 4 GiB
         b"\xdd\xff\xff\xff\xff",  # array32 claiming 4 G items
-        messages.encode_cmd(Command(1, 1, 0, float("nan"), 0.0, 0.0)),  # NaN
-        messages.encode_cmd(Command(1, 1, 0, float("inf"), 0.0, 0.0)),  # Inf
+        messages.encode(Command(1, 1, 0, float("nan"), 0.0, 0.0)),  # NaN
+        messages.encode(Command(1, 1, 0, float("inf"), 0.0, 0.0)),  # Inf
         msgpack.packb({"v": 1, "k": "cmd", "agent_id": "one", "tick": 1, "seq": 0,
                        "v_mps": "fast", "w_radps": None, "compute_s": 0.0}),  # wrong types
-        messages.encode_cmd(Command(99, 1, 0, 0.5, 0.0, 0.0)),  # unknown id
+        messages.encode(Command(99, 1, 0, 0.5, 0.0, 0.0)),  # unknown id
         msgpack.packb({"v": 99, "k": "cmd"}),  # unknown version
     ]
 
@@ -43,14 +44,14 @@ def _old_tick_messages() -> dict[str, bytes]:
     """Well-formed messages of tick 1, sent once the run is far past it."""
     z3 = np.zeros(3)
     return {
-        keys.vl_state(FLEET): messages.encode_vl_state(
+        keys.vl_state(FLEET): messages.encode(
             VLState(1, 0.1, np.array([1.0, 1.0, 0.0]), np.array([0.3, 0.0]), False, 0.0)),
-        keys.cmd(FLEET, 2): messages.encode_cmd(Command(2, 1, 0, 0.6, 1.0, 0.0)),
-        keys.sensors(FLEET, 3): messages.encode_sensors(SensorFrame(
+        keys.cmd(FLEET, 2): messages.encode(Command(2, 1, 0, 0.6, 1.0, 0.0)),
+        keys.sensors(FLEET, 3): messages.encode(SensorFrame(
             3, 1, 0.1, -np.pi, np.pi / 180, np.full(360, 1.0, np.float32), z3, np.zeros(2))),
-        keys.truth(FLEET): messages.encode_truth(TruthFrame(
+        keys.truth(FLEET): messages.encode(TruthFrame(
             1, 0.1, np.zeros((4, 3)), np.zeros((4, 2)), np.ones(4, bool), [])),
-        keys.clock(FLEET): messages.encode_clock(1, 0.1),
+        keys.clock(FLEET): messages.encode(Clock(1, 0.1)),
     }
 
 
@@ -72,7 +73,7 @@ def test_garbage_on_every_topic_changes_nothing(tmp_path):
             with FleetSession(NetworkConfig(connect=[router.endpoint], fleet=FLEET)) as fs:
                 def on_clock(_key: str, payload: bytes) -> None:
                     try:  # our own garbage comes back on this topic too
-                        ticks.append(messages.decode_clock(payload, messages.DEFAULT_LIMITS).tick)
+                        ticks.append(messages.decode("clock", payload).tick)
                     except messages.DecodeError:
                         pass
 
@@ -112,8 +113,7 @@ def test_garbage_on_every_topic_changes_nothing(tmp_path):
     assert got["invalid_messages"] > 0  # the recorder's own count, in metrics.json
     logs = tmp_path / "up" / "logs"
     for name in ("world", "leader", "agent1", "agent2", "agent3", "agent4", "recorder"):
-        last = [ln for ln in (logs / f"{name}.log").read_text().splitlines()
-                if ln.startswith("dropped ") and "invalid messages" in ln]
-        assert last, name
-        n = int(last[-1].split()[1])
-        assert n > 0, (name, last[-1])
+        # each process's own count: nothing else in the system holds it (the recorder's is
+        # in metrics.json above)
+        counts = re.findall(r" dropped (\d+) invalid messages", (logs / f"{name}.log").read_text())
+        assert counts and int(counts[-1]) > 0, name

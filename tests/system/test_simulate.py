@@ -15,7 +15,7 @@ import pytest
 import tomli_w
 from netutil import ctrl_c_when, run_cli, slow_scenario1
 
-from dfcoa_net.config import load_scenario
+from dfcoa_net.loader import load_scenario
 
 
 def _short_scenario(configs_dir: Path, tmp_path: Path, seconds: float) -> Path:

@@ -6,14 +6,8 @@ import math
 
 import pytest
 
-from dfcoa_net.config import (
-    ConfigError,
-    Scenario,
-    VfhConfig,
-    bundled_scenarios,
-    load_scenario,
-    resolve_scenario,
-)
+from dfcoa_net.config import ConfigError, Scenario, VfhConfig
+from dfcoa_net.loader import bundled_scenarios, load_scenario, resolve_scenario
 
 
 def test_bundled_scenarios_load(configs_dir):

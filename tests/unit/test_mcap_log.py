@@ -6,20 +6,21 @@ import json
 
 import msgpack
 import numpy as np
+import pytest
 
 from dfcoa_net.net import messages
-from dfcoa_net.run.mcap_log import McapLog, read_messages, read_metadata
-from dfcoa_net.state import Command
+from dfcoa_net.rundir.mcap_log import McapLog, read_messages, read_metadata, schema_json
+from dfcoa_net.state import Clock, Command, Event
 
 
 def _write(path, n):
     log = McapLog(path, flush_every=5)
     log.metadata("dfcoa.run", {"mode": "lockstep", "agents": 2})
-    payloads = [messages.encode_cmd(Command(1 + i % 2, i, i, 0.1 * i, 0.0, 0.0))
+    payloads = [messages.encode(Command(1 + i % 2, i, i, 0.1 * i, 0.0, 0.0))
                 for i in range(n)]
     for i, p in enumerate(payloads):
         log.write(f"dfcoa/t/ugv/{1 + i % 2}/cmd", "cmd", p, 1_000 + i)
-    log.write("dfcoa/t/world/clock", "clock", messages.encode_clock(3, 0.3), 99_999)
+    log.write("dfcoa/t/world/clock", "clock", messages.encode(Clock(3, 0.3)), 99_999)
     log.close()
     return payloads
 
@@ -56,3 +57,22 @@ def test_a_truncated_file_reads_its_prefix(tmp_path):
         assert got == payloads[: len(got)] or (len(got) == len(payloads) + 1)
         counts.append(len(got))
     assert counts == sorted(counts) and counts[-1] >= 60 and counts[0] == 0
+
+
+@pytest.mark.parametrize("kind", messages.KINDS)
+def test_every_schema_lists_exactly_the_declared_fields(kind):
+    schema = json.loads(schema_json(kind))
+    declared = ["v", "k", *(name for name, _ in messages.TYPES[kind].__wire__.fields)]
+    assert schema["required"] == declared and set(schema["properties"]) == set(declared)
+    assert schema["properties"]["k"] == {"const": kind} and not schema["additionalProperties"]
+
+
+def test_the_event_schema_matches_an_event():
+    payload = msgpack.unpackb(messages.encode(Event("world", "presence", "agent_1", "down", 3,
+                                                    0.3, 1.7e9)))
+    schema = json.loads(schema_json("event"))
+    assert list(payload) == schema["required"]
+    assert payload["phase"] in schema["properties"]["phase"]["enum"]
+    assert schema["properties"]["tick"]["type"] == "integer"
+    assert json.loads(schema_json("sensors"))["properties"]["ranges_m"]["properties"][
+        "dtype"] == {"const": "<f4"}

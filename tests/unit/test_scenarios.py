@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dfcoa_net.config import load_scenario
-from dfcoa_net.leader import make_plan
+from dfcoa_net.leader.core import make_plan
+from dfcoa_net.loader import load_scenario
 from dfcoa_net.maps import grid_from_config
 
 

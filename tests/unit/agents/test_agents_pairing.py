@@ -1,10 +1,10 @@
-"""The agent process's pairing of sensor frames with VL states (lockstep and realtime)."""
+"""The agent's pairing of sensor frames with VL states (lockstep and realtime)."""
 
 from __future__ import annotations
 
 from types import SimpleNamespace as NS
 
-from dfcoa_net.agents.process import Pairing
+from dfcoa_net.agents.pairing import Pairing
 
 
 def vl(t):
@@ -46,3 +46,10 @@ def test_realtime_uses_the_newest_vl():
     p.add_vl(vl(7))
     out = p.add_sensors(frame(8))
     assert [(f.tick, v.tick) for f, v in out] == [(8, 7)]
+
+
+def test_realtime_refuses_a_vl_state_older_than_the_newest():
+    p = Pairing(lockstep=False)
+    p.add_vl(vl(7))
+    assert p.add_vl(vl(5)) is None and p.add_vl(vl(7)) is None  # the one freshness rule
+    assert [(f.tick, v.tick) for f, v in p.add_sensors(frame(8))] == [(8, 7)]

@@ -10,9 +10,8 @@ from dfcoa_net.control import kernels
 from dfcoa_net.control.neighbours import NeighbourDetector, beam_trig, scan_to_map
 from dfcoa_net.control.squeeze import SlotSqueezer
 from dfcoa_net.control.vfh import corridor_clearance, sector_centres, sector_of, swept_mask
+from dfcoa_net.geometry import arc_poses, wrap_angle
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.state import wrap_angle
-from dfcoa_net.world.kinematics import arc_poses
 
 CFG = VfhConfig(profile="tuned")
 

@@ -1,4 +1,4 @@
-"""The corrected formation law (DESIGN.md section 6, paper Eq. 15-28)."""
+"""The corrected formation law (docs/design.md section 6, paper Eq. 15-28)."""
 
 import math
 
@@ -16,7 +16,7 @@ from dfcoa_net.control.law import (
     saturate,
     tracking_point,
 )
-from dfcoa_net.world.kinematics import integrate_unicycle
+from dfcoa_net.geometry import integrate_unicycle
 
 UNSAT = ControllerConfig(max_speed_mps=1e3, max_angular_speed_radps=1e3, allow_reverse=True)
 

@@ -1,4 +1,4 @@
-"""Neighbour detection from the agent's own scan (DESIGN.md section 6, no communication)."""
+"""Neighbour detection from the agent's own scan (docs/design.md section 6, no communication)."""
 
 import math
 

@@ -16,8 +16,8 @@ from dfcoa_net.control import (
     slot_targets,
 )
 from dfcoa_net.control.squeeze import squeeze_slot
+from dfcoa_net.geometry import integrate_unicycle
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.world.kinematics import integrate_unicycle
 
 W, H = 40.0, 30.0
 WALLS = [(0, 0, W, 0.2), (0, H - 0.2, W, H), (0, 0, 0.2, H), (W - 0.2, 0, W, H)]

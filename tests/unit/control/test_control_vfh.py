@@ -20,8 +20,7 @@ from dfcoa_net.control.vfh import (
     select_direction,
     swept_mask,
 )
-from dfcoa_net.state import wrap_angle
-from dfcoa_net.world.kinematics import integrate_unicycle
+from dfcoa_net.geometry import integrate_unicycle, wrap_angle
 
 ROBOT = RobotConfig()
 CTL = ControllerConfig()

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from dfcoa_net.config import MclConfig
+from dfcoa_net.geometry import wrap_angle
 from dfcoa_net.localization import LikelihoodField, LikelihoodWorkspace, kernels
 from dfcoa_net.localization.resampling import (
     KldSampler,
@@ -19,7 +20,6 @@ from dfcoa_net.localization.resampling import (
     low_variance_resample,
 )
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.state import wrap_angle
 
 
 @pytest.fixture(scope="module")
@@ -195,5 +195,9 @@ def test_kld_sampler_draws_the_same_count_from_the_same_stream(spread):
         assert a.random() == b.random()  # and left the stream at the same place
 
 
-def test_warmup_runs():
+def test_warmup_compiles_every_kernel():
     kernels.warmup()
+    jitted = {name: k for name, k in vars(kernels).items() if hasattr(k, "signatures")
+              and k.py_func.__module__ == kernels.__name__}  # not the imported _wrap
+    assert len(jitted) == 13  # move_particles ... systematic_indices
+    assert [name for name, k in jitted.items() if not k.signatures] == []

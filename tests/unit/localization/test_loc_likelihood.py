@@ -1,4 +1,4 @@
-"""Likelihood field (DESIGN.md section 6 "MCL") on a hand-made grid."""
+"""Likelihood field (docs/design.md section 6 "MCL") on a hand-made grid."""
 
 import math
 

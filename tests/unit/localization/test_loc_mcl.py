@@ -1,4 +1,4 @@
-"""``Mcl`` step semantics (DESIGN.md section 6 "MCL", MATLAB monteCarloLocalization)."""
+"""``Mcl`` step semantics (docs/design.md section 6 "MCL", MATLAB monteCarloLocalization)."""
 
 import math
 

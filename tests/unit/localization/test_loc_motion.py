@@ -1,4 +1,4 @@
-"""Odometry motion model (DESIGN.md section 6 "MCL"): decomposition and sample statistics.
+"""Odometry motion model (docs/design.md section 6 "MCL"): decomposition and sample statistics.
 
 The sample mean and covariance are checked against closed forms that are exact for this model
 (not a linearisation): with phi = theta + rot1_hat ~ N(mu, s^2) independent of trans_hat,

@@ -1,4 +1,4 @@
-"""Low-variance resampling and KLD-sampling (DESIGN.md section 6 "MCL"; Fox 2003)."""
+"""Low-variance resampling and KLD-sampling (docs/design.md section 6 "MCL"; Fox 2003)."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""MCL tracks a robot on a small map with drifting odometry (DESIGN.md section 6 "MCL").
+"""MCL tracks a robot on a small map with drifting odometry (docs/design.md section 6 "MCL").
 
 The robot drives a rounded rectangle loop around boxes; its wheel odometry over-reads distance
 by 3 % and turns by 2 % plus a constant yaw bias, so dead reckoning ends far off. The scan is
@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from dfcoa_net.config import LidarConfig, MclConfig
+from dfcoa_net.geometry import wrap_angle
 from dfcoa_net.localization import Mcl
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.state import wrap_angle
 
 DT_S, V_MPS, TURN_TICKS = 0.1, 0.3, 30
 N_BEAMS = 360

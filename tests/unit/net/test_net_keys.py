@@ -1,4 +1,4 @@
-"""Key expressions: the layout of DESIGN.md section 2, and names that cannot break it."""
+"""Key expressions: the layout of docs/design.md section 2, and names that cannot break it."""
 
 from __future__ import annotations
 

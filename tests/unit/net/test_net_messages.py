@@ -1,9 +1,11 @@
-"""Wire codec (dfcoa_net.net.messages, DESIGN.md section 2): bit-exact round trips of every
+"""Wire codec (dfcoa_net.net.messages, docs/design.md section 2): bit-exact round trips of every
 message, and strict rejection of hostile bytes, always as ``DecodeError`` and nothing else."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import types
 
 import msgpack
 import numpy as np
@@ -12,8 +14,21 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from dfcoa_net import state
 from dfcoa_net.net import messages as M
-from dfcoa_net.state import AgentStatus, Command, SensorFrame, TruthFrame, VLState
+from dfcoa_net.net import schema
+from dfcoa_net.state import (
+    EVENT_PHASES,
+    MODES,
+    AgentStatus,
+    Clock,
+    Command,
+    Event,
+    Plan,
+    SensorFrame,
+    TruthFrame,
+    VLState,
+)
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 LIM = M.Limits(max_agents=8, max_beams=512, max_waypoints=200, max_neighbours=16)
@@ -37,7 +52,7 @@ ranges = hnp.arrays(np.float32, st.integers(1, 512), elements=st.one_of(
     st.floats(0, 1e4, width=32), st.just(np.inf), st.just(np.nan)))
 
 vl_states = st.builds(VLState, ticks, nonneg, poses(), f8(2), st.booleans(), st.floats(0, 1))
-plans = st.builds(M.Plan, f8(st.tuples(st.integers(0, 200), st.just(2))),
+plans = st.builds(Plan, f8(st.tuples(st.integers(0, 200), st.just(2))),
                   st.integers(0, 2**40), nonneg, nonneg)
 sensors = st.builds(SensorFrame, st.integers(1, 8), ticks, nonneg, angle, angle, ranges,
                     poses(), f8(2))
@@ -50,7 +65,7 @@ def statuses(draw):
     cov = 0.5 * (a + a.T)  # exactly symmetric
     np.fill_diagonal(cov, np.abs(np.diag(cov)))
     return AgentStatus(draw(st.integers(1, 8)), draw(ticks), draw(poses()), cov, draw(fin),
-                       draw(fin), draw(st.sampled_from(M.MODES)), draw(st.integers(0, 10**6)),
+                       draw(fin), draw(st.sampled_from(MODES)), draw(st.integers(0, 10**6)),
                        draw(f8(st.tuples(st.integers(0, 16), st.just(2)))), draw(angle),
                        draw(nonneg))
 
@@ -66,10 +81,15 @@ def truths(draw):
                       draw(hnp.arrays(np.bool_, n)), coll, lat, draw(st.integers(0, n)))
 
 
-clocks = st.builds(M.Clock, ticks, nonneg)
-KIND_OF = {M.Clock: "clock", VLState: "vl_state", M.Plan: "vl_plan", SensorFrame: "sensors",
-           Command: "cmd", AgentStatus: "status", TruthFrame: "truth"}
-any_message = st.one_of(clocks, vl_states, plans, sensors, cmds, statuses(), truths())
+clocks = st.builds(Clock, ticks, nonneg)
+words = st.text("abcXYZ019_-", min_size=1, max_size=32)
+events = st.builds(Event, words, words, words, st.sampled_from(EVENT_PHASES), ticks, nonneg,
+                   nonneg, st.text(max_size=50))  # <= 200 UTF-8 bytes: never cut
+any_message = st.one_of(clocks, vl_states, plans, sensors, cmds, statuses(), truths(), events)
+
+
+def kind_of(msg) -> str:
+    return type(msg).__wire__.kind
 
 
 def same(a, b) -> bool:
@@ -88,9 +108,9 @@ def same(a, b) -> bool:
 def example(kind: str):
     """One valid message of each kind (fixed values)."""
     return {
-        "clock": M.Clock(7, 0.7),
+        "clock": Clock(7, 0.7),
         "vl_state": VLState(7, 0.7, np.array([1.0, 2.0, 0.5]), np.array([0.3, 0.1]), False, 0.2),
-        "vl_plan": M.Plan(np.array([[0.0, 0.0], [1.0, 2.0]]), 42, 2.24, 0.01),
+        "vl_plan": Plan(np.array([[0.0, 0.0], [1.0, 2.0]]), 42, 2.24, 0.01),
         "sensors": SensorFrame(2, 7, 0.7, -math.pi, math.pi / 180,
                                np.array([1.0, np.inf, np.nan, 0.0], np.float32),
                                np.array([1.0, 2.0, 0.5]), np.array([3.0, 4.0])),
@@ -100,7 +120,7 @@ def example(kind: str):
         "truth": TruthFrame(7, 0.8, np.zeros((3, 3)), np.zeros((3, 2)),
                             np.array([True, True, False]), [(0, "map"), (2, "robot")],
                             np.array([0.4, np.nan, 1.2]), 1),
-        "event": M.Event("supervisor", "kill", "agent2", "start", 7, 0.7, 1.7e9, "SIGKILL"),
+        "event": Event("supervisor", "kill", "agent2", "start", 7, 0.7, 1.7e9, "SIGKILL"),
     }[kind]
 
 
@@ -128,8 +148,7 @@ def rejects(kind: str, data, reason: str | tuple | None = None, **kw) -> M.Decod
 @FAST
 @given(any_message)
 def test_round_trip_is_bit_exact(msg):
-    kind = KIND_OF[type(msg)]
-    back = M.decode(kind, M.encode(msg), LIM)
+    back = M.decode(kind_of(msg), M.encode(msg), LIM)
     assert same(msg, back)
 
 
@@ -142,19 +161,72 @@ def test_examples_round_trip_with_owned_arrays(kind):
             assert v.flags.writeable and v.flags.owndata and v.dtype.isnative
 
 
-def test_per_kind_functions_and_dtypes():
+def test_dtypes_lists_and_defaults():
     s = example("sensors")
-    back = M.decode_sensors(M.encode_sensors(s), LIM, agent_id=2)
+    back = M.decode("sensors", M.encode(s), LIM, agent_id=2)
     assert back.ranges_m.dtype == np.float32 and back.odom_pose.dtype == np.float64
-    assert M.decode_vl_plan(M.encode_vl_plan([[0, 0], [1, 1]], 3, 1.4, 0.1)).expanded == 3
-    assert M.decode_clock(M.encode_clock(5, 0.5)) == M.Clock(5, 0.5)
-    assert M.decode_truth(M.encode(example("truth"))).alive.dtype == np.bool_
+    plan = M.decode("vl_plan", M.encode(Plan([[0, 0], [1, 1]], 3, 1.4, 0.1)))
+    assert plan.expanded == 3 and plan.waypoints.dtype == np.float64
+    assert M.decode("clock", M.encode(Clock(5, 0.5))) == Clock(5, 0.5)
+    assert M.decode("truth", M.encode(example("truth"))).alive.dtype == np.bool_
+    t = M.decode("truth", M.encode(TruthFrame(1, 0.1, np.zeros((2, 3)), np.zeros((2, 2)),
+                                              np.ones(2, bool))))
+    assert np.isnan(t.latency_ms).all() and t.latency_ms.shape == (2,) and t.collisions == []
+    for text, cut in (("x" * 300, "x" * 200), ("é" * 150, "é" * 100), ("x" + "é" * 100,
+                                                                       "x" + "é" * 99)):
+        e = M.decode("event", M.encode(Event("w", "presence", "a1", "up", 1, 0.1, 2.0, text)))
+        assert e.text == cut  # cut to 200 UTF-8 bytes when encoding, not rejected
 
 
-def test_modes_match_the_agent():
-    from dfcoa_net.agent import MODES
+def test_every_message_type_has_a_kind_and_round_trips():
+    declared = [c for c in vars(state).values() if isinstance(c, type) and "__wire__" in vars(c)]
+    assert set(declared) == set(state.MESSAGE_TYPES) == set(M.TYPES.values())
+    assert M.KINDS == ("clock", "vl_state", "vl_plan", "sensors", "cmd", "status", "truth",
+                       "event")
+    for kind, cls in M.TYPES.items():
+        msg = example(kind)
+        assert type(msg) is cls and cls.__wire__.kind == kind
+        assert same(msg, M.decode(kind, M.encode(msg), LIM))
+        assert [n for n, _ in cls.__wire__.fields] == list(raw(kind))[2:]  # v, k, then fields
 
-    assert M.MODES == MODES
+
+def _specs(spec):
+    yield spec
+    for sub in (*getattr(spec, "columns", ()), getattr(spec, "values", None)):
+        if sub is not None:
+            yield from _specs(sub)
+
+
+def test_named_bounds_are_limits():
+    limits = {f.name for f in dataclasses.fields(M.Limits)}
+    for cls in state.MESSAGE_TYPES:
+        for _, spec in cls.__wire__.fields:
+            for s in _specs(spec):
+                named = [getattr(s, a, None) for a in ("lo", "hi", "mag", "max_len", "bound")]
+                named += list(getattr(s, "shape", ()))
+                named += [b for d in getattr(s, "shape", ()) if isinstance(d, tuple) for b in d]
+                assert {b for b in named if isinstance(b, str)} <= limits, (cls, s)
+
+
+def test_declarations_are_checked():
+    with pytest.raises(TypeError, match="undeclared"):
+        @schema.message("x")
+        @dataclasses.dataclass(frozen=True)
+        class Bad:
+            a: int = schema.wire(schema.Int())
+            b: int = 0
+    with pytest.raises(TypeError, match="Ref"):
+        @schema.message("y")
+        @dataclasses.dataclass(frozen=True)
+        class Later:
+            a: np.ndarray = schema.wire(schema.Array("<f8", (schema.Ref("b"),)))
+            b: np.ndarray = schema.wire(schema.Array("<f8", (3,)))
+
+
+def test_limits_of_a_scenario():
+    sc = types.SimpleNamespace(formation=types.SimpleNamespace(n_agents=5),
+                               lidar=types.SimpleNamespace(num_beams=360))
+    assert M.Limits.of(sc) == M.Limits(max_agents=5, max_beams=360)
 
 
 # --------------------------------------------------------------------------- hostile bytes
@@ -176,7 +248,7 @@ def test_every_truncation_is_rejected(kind):
 def test_mutations_only_ever_raise_decode_error(msg, data):
     """Flipped, inserted or deleted bytes decode to a message of the right type or raise
     DecodeError; nothing else escapes."""
-    kind = KIND_OF[type(msg)]
+    kind = kind_of(msg)
     buf = bytearray(M.encode(msg))
     for _ in range(data.draw(st.integers(1, 4))):
         i = data.draw(st.integers(0, len(buf) - 1))
@@ -404,42 +476,6 @@ def test_status_neighbours_may_be_empty():
     assert M.decode("status", M.encode(empty), LIM).neighbours.shape == (0, 2)
 
 
-# --------------------------------------------------------------------------- receivers
-def test_freshness_rejects_old_and_repeated_ticks():
-    f = M.Freshness()
-    assert f.accept("vl", 5) and f.accept("vl", 6)
-    assert not f.accept("vl", 6) and not f.accept("vl", 2)
-    assert f.accept("other", 1)  # per source
-    assert f.rejected == {"duplicate": 1, "old": 1}
-    assert f.last("vl") == (6, -1)
-
-
-def test_freshness_orders_on_tick_then_seq_and_limits_the_future():
-    f = M.Freshness()
-    assert f.accept(1, 10, 100)
-    assert not f.accept(1, 10, 100) and not f.accept(1, 9, 101)
-    assert f.accept(1, 11, 0)  # a restarted agent (seq from 0) is heard on a newer tick
-    assert not f.accept(1, 2**62, 1, horizon=12)  # a forged future tick is not adopted...
-    assert f.accept(1, 12, 1, horizon=12)  # ... so the real next one still gets in
-    f.reset(1)
-    assert f.accept(1, 3, 0) and f.rejected["future"] == 1
-
-
-def test_drop_counter_counts_and_rate_limits_logging():
-    now = [100.0]
-    d = M.DropCounter(interval_s=5.0, clock=lambda: now[0])
-    err = M.DecodeError("cmd", "range")
-    assert d.count(err)  # the first drop of a key is logged
-    assert not d.count(err) and not d.count(err)
-    assert d.record("sensors", "msgpack")  # another key has its own budget
-    now[0] += 4.9
-    assert not d.count(err)
-    now[0] += 0.2
-    assert d.count(err)
-    assert d.counts[("cmd", "range")] == 5 and d.total == 6
-    assert d.take_since_log("cmd", "range") == 5 and d.take_since_log("cmd", "range") == 0
-
-
 def test_decode_error_carries_topic_and_reason():
     e = rejects("cmd", b"\xc1", "msgpack")
     assert "cmd" in str(e) and e.detail
@@ -449,8 +485,8 @@ def test_truth_latency_must_be_nan_or_non_negative():
     bad = TruthFrame(1, 0.1, np.zeros((2, 3)), np.zeros((2, 2)), np.ones(2, bool), [],
                      np.array([-1.0, 0.5]), 0)
     with pytest.raises(M.DecodeError, match="latency"):
-        M.decode_truth(M.encode_truth(bad))
+        M.decode("truth", M.encode(bad))
     worse = TruthFrame(1, 0.1, np.zeros((2, 3)), np.zeros((2, 2)), np.ones(2, bool), [],
                        np.array([0.1, 0.5]), 3)
     with pytest.raises(M.DecodeError, match="deadline_misses"):
-        M.decode_truth(M.encode_truth(worse))
+        M.decode("truth", M.encode(worse))

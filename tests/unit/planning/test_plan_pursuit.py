@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from dfcoa_net.geometry import wrap_angle, wrap_angle_scalar
 from dfcoa_net.planning import PurePursuit
-from dfcoa_net.state import wrap_angle, wrap_angle_scalar
 
 DT_S = 0.05
 

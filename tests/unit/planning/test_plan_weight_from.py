@@ -89,7 +89,7 @@ def test_unset_weight_from_takes_the_config_default(shared_data):
 ])
 def test_start_weighting_expands_fewer_nodes(shared_data, name, row_index):
     # Fixed open-ish MovingAI queries. Measured: classic 1209 / 3638 / 527 expansions, start
-    # weighting (alpha -1) 118 / 824 / 111, the goal weighting of DESIGN.md about as many as
+    # weighting (alpha -1) 118 / 824 / 111, the goal weighting of docs/design.md about as many as
     # classic. The early exit alone (alpha 0) saves almost nothing on these.
     blocked, rows = _rows(shared_data, name, 1)
     row = rows[row_index]

@@ -7,15 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dfcoa_net.config import RobotConfig
-from dfcoa_net.state import wrap_angle
-from dfcoa_net.world.kinematics import (
-    arc_poses,
-    drive,
-    integrate_unicycle,
-    saturate_wheels,
-    twist_to_wheels,
-    wheels_to_twist,
-)
+from dfcoa_net.geometry import arc_poses, integrate_unicycle, wrap_angle
+from dfcoa_net.world.kinematics import drive, saturate_wheels, twist_to_wheels, wheels_to_twist
 
 ROBOT = RobotConfig()
 

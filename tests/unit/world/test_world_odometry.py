@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from dfcoa_net.config import OdometryConfig, RobotConfig
-from dfcoa_net.state import wrap_angle
+from dfcoa_net.geometry import wrap_angle
 from dfcoa_net.world.kinematics import drive
 from dfcoa_net.world.odometry import WheelOdometry
 

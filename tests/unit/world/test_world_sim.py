@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dfcoa_net.config import DisturbanceConfig, LidarConfig, OdometryConfig, RobotConfig
+from dfcoa_net.geometry import integrate_unicycle
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.world.kinematics import integrate_unicycle
 from dfcoa_net.world.sim import WorldSim
 
 ROBOT = RobotConfig()  # body radius 0.25 m

@@ -1,0 +1,141 @@
+"""Commands that run or watch a networked fleet: up, experiment, status."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from pydantic import ValidationError
+
+from dfcoa_net.cli.app import (
+    AgentsOpt,
+    ConnectOpt,
+    FleetOpt,
+    ModeOpt,
+    SeedOpt,
+    SpeedOpt,
+    app,
+    console,
+    fail,
+    fleet_overrides,
+    load,
+    log_config,
+)
+from dfcoa_net.config import ConfigError, Mode, NetworkConfig
+from dfcoa_net.loader import format_validation_error
+from dfcoa_net.logs import setup_logging
+from dfcoa_net.maps import MapError
+
+
+@app.command()
+def up(
+    ctx: typer.Context,
+    agents: AgentsOpt = None,
+    scenario: Annotated[str, typer.Option(help="Bundled scenario name or TOML file.")] = (
+        "scenario1"),
+    mode: ModeOpt = Mode.lockstep,
+    speed: SpeedOpt = 1.0,
+    seed: SeedOpt = None,
+    out: Annotated[Path | None,
+                   typer.Option(help="Run directory (default runs/<utc>-<scenario>).")] = None,
+    fleet: FleetOpt = "default",
+    connect: Annotated[str | None, typer.Option(
+        help="Use this router (e.g. another host's) instead of starting one.")] = None,
+    only: Annotated[str | None, typer.Option(
+        help="Start only these: world, leader, recorder, agents[:3,4 or 1-4].")] = None,
+    fault: Annotated[list[str] | None, typer.Option(
+        help="A fault, in simulated seconds (repeatable; added to the scenario file's faults): "
+        "kill:agent2@30s, kill:leader@30s, freeze:agent1@20s+5s, restart:agent3@40s+3s, "
+        "delay:agent1=200ms~50ms@10s-60s (each direction of its link), "
+        "partition:leader@25s+3s (black hole), reset:agent2@30s, "
+        "disturb:agent1[=V,W]@0s-18s. +D is a duration, -T an end time.")] = None,
+    standby: Annotated[bool, typer.Option(
+        help="Also run a hot-standby leader that takes over when the primary dies.")] = False,
+) -> None:
+    """Start router, world, recorder, leader and N agents as separate OS processes, run the
+    mission (with its fault schedule), stop them all cleanly and print the Table 5 report."""
+    from dfcoa_net.fleet import StartPoseError
+    from dfcoa_net.leader.core import PlanningError
+    from dfcoa_net.ops.faults import FaultSpecError, parse_fault, with_faults
+    from dfcoa_net.ops.request import resolve_request
+    from dfcoa_net.ops.supervisor import run_fleet
+    from dfcoa_net.rundir.files import default_run_dir
+    from dfcoa_net.rundir.report import console_table
+
+    setup_logging(log_config(ctx), "supervisor", 0)
+    sc, grid = load(scenario, fleet_overrides(agents, seed))
+    try:
+        sc = with_faults(sc, [parse_fault(f) for f in fault or ()])
+    except FaultSpecError as exc:
+        raise fail(str(exc)) from exc
+    except ValidationError as exc:
+        raise fail(format_validation_error("--fault", exc)) from exc
+    run_dir = out or default_run_dir(sc.name)
+    try:
+        req = resolve_request(sc, grid, run_dir, mode=mode, speed=speed, fleet=fleet,
+                              connect=connect, only=only, standby=standby, log=log_config(ctx))
+    except (StartPoseError, PlanningError, ValueError) as exc:
+        raise fail(str(exc)) from exc
+    res = run_fleet(req, echo=lambda m: console.print(m, highlight=False, markup=False))
+    metrics_file = run_dir / "metrics.json"
+    if metrics_file.exists():
+        console.print(console_table(json.loads(metrics_file.read_text())))
+    console.print(f"run directory: {run_dir}", highlight=False)
+    raise typer.Exit(res.rc)
+
+
+@app.command()
+def experiment(
+    ctx: typer.Context,
+    file: Annotated[str, typer.Argument(help="Experiment TOML, or a bundled one's name "
+                                        "(see configs/experiments/).")],
+    out: Annotated[Path | None, typer.Option(
+        help="Output directory (default runs/<utc>-<experiment>).")] = None,
+) -> None:
+    """Run a fault-injection sweep: every condition x seed on a fresh fleet; writes
+    results.csv, results.md and results.png."""
+    from dfcoa_net.loader import bundled_experiments, load_experiment
+    from dfcoa_net.ops.experiment import run_experiment
+    from dfcoa_net.ops.faults import FaultSpecError
+    from dfcoa_net.rundir.files import default_run_dir
+
+    setup_logging(log_config(ctx), "supervisor", 0)
+    path = Path(file)
+    if not path.exists() and file in bundled_experiments():
+        path = bundled_experiments()[file]
+    try:
+        exp = load_experiment(path)
+    except ConfigError as exc:
+        raise fail(str(exc)) from exc
+    out_dir = out or default_run_dir(exp.name)
+    try:
+        rows = run_experiment(exp, path.parent, out_dir, console=console, log=log_config(ctx))
+    except (ConfigError, FaultSpecError, MapError, ValueError) as exc:
+        raise fail(str(exc)) from exc
+    console.print((out_dir / "results.md").read_text(), markup=False, highlight=False)
+    console.print(f"results: {out_dir}", highlight=False)
+    raise typer.Exit(1 if any(r["rc"] != 0 for r in rows) else 0)
+
+
+@app.command()
+def status(ctx: typer.Context, connect: ConnectOpt, fleet: FleetOpt = "default",
+           listen_s: Annotated[float, typer.Option(min=0.1, help="Seconds to listen.")] = 1.0,
+           ) -> None:
+    """The live processes of a fleet (from their liveliness tokens) with their last tick."""
+    from rich.table import Table
+
+    from dfcoa_net.ops.status import fleet_status
+
+    setup_logging(log_config(ctx), "supervisor", "status")
+    try:
+        rows = fleet_status(NetworkConfig(connect=connect, fleet=fleet), listen_s)
+    except ValidationError as exc:
+        raise fail(format_validation_error("command line", exc)) from exc
+    t = Table(title=f"fleet '{fleet}' via {', '.join(connect)}: {len(rows)} live processes")
+    for col in ("role", "id", "last tick"):
+        t.add_column(col)
+    for r in rows:
+        t.add_row(r["role"], r["id"], "-" if r["last_tick"] is None else str(r["last_tick"]))
+    console.print(t)

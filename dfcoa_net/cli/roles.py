@@ -1,0 +1,120 @@
+"""One command per role: the processes ``up`` starts (and an operator may start by hand on
+another host). Each loads the run's scenario, joins the fleet and runs its role's shell."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from pydantic import ValidationError
+
+from dfcoa_net.cli.app import (
+    AgentsOpt,
+    ConnectOpt,
+    FleetOpt,
+    ModeOpt,
+    ScenarioOpt,
+    SeedOpt,
+    SpeedOpt,
+    app,
+    fail,
+    fleet_overrides,
+    load,
+    log_config,
+)
+from dfcoa_net.config import Mode, NetworkConfig
+from dfcoa_net.loader import format_validation_error
+from dfcoa_net.logs import setup_logging
+
+
+def _setup(ctx: typer.Context, role: str, ident, scenario: str, agents: int | None,
+           seed: int | None, connect: list[str], fleet: str):
+    setup_logging(log_config(ctx), role, ident)
+    sc, grid = load(scenario, fleet_overrides(agents, seed))
+    try:
+        net = NetworkConfig(connect=connect, fleet=fleet)
+    except ValidationError as exc:
+        raise fail(format_validation_error("command line", exc)) from exc
+    return sc, grid, net
+
+
+@app.command()
+def world(ctx: typer.Context, connect: ConnectOpt, scenario: ScenarioOpt = "scenario1",
+          agents: AgentsOpt = None, fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep,
+          speed: SpeedOpt = 1.0, seed: SeedOpt = None) -> None:
+    """The world server: clock, kinematics, collisions, LiDAR and odometry of every UGV."""
+    from dfcoa_net.world.process import run_world
+
+    sc, grid, net = _setup(ctx, "world", 0, scenario, agents, seed, connect, fleet)
+    raise typer.Exit(run_world(sc, grid, net, mode, speed))
+
+
+@app.command()
+def leader(ctx: typer.Context, connect: ConnectOpt, scenario: ScenarioOpt = "scenario1",
+           agents: AgentsOpt = None, fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep,
+           seed: SeedOpt = None,
+           standby: Annotated[bool, typer.Option(
+               help="Hot standby: follow the primary's VL state and take over from it when "
+               "its liveliness token goes away.")] = False) -> None:
+    """The virtual leader: plans with improved A*, follows with pure pursuit, broadcasts VL."""
+    from dfcoa_net.leader.process import run_leader
+
+    sc, grid, net = _setup(ctx, "leader", "standby" if standby else "primary", scenario, agents,
+                           seed, connect, fleet)
+    raise typer.Exit(run_leader(sc, grid, net, mode, standby=standby))
+
+
+@app.command()
+def agent(ctx: typer.Context, connect: ConnectOpt,
+          id: Annotated[int, typer.Option("--id", min=1, help="This UGV's id (1-based).")],
+          scenario: ScenarioOpt = "scenario1", agents: AgentsOpt = None,
+          fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep, seed: SeedOpt = None,
+          checkpoint: Annotated[Path | None, typer.Option(
+              help="Write the estimate here (atomically) every timeouts.checkpoint_every_ticks."
+          )] = None,
+          resume: Annotated[bool, typer.Option(
+              help="Start from --checkpoint instead of the initial pose (after a restart).")
+          ] = False) -> None:
+    """One UGV: its own MCL, neighbour detection, formation law and VFH* safety layer."""
+    from dfcoa_net.agents.process import run_agent
+
+    sc, grid, net = _setup(ctx, "agent", id, scenario, agents, seed, connect, fleet)
+    if id > sc.formation.n_agents:
+        raise fail(f"--id {id}: the fleet has {sc.formation.n_agents} agents")
+    if resume and checkpoint is None:
+        raise fail("--resume needs --checkpoint FILE")
+    raise typer.Exit(run_agent(id, sc, grid, net, mode, checkpoint=checkpoint, resume=resume))
+
+
+@app.command()
+def record(ctx: typer.Context, connect: ConnectOpt,
+           out: Annotated[Path, typer.Option(help="Run directory to write.")],
+           scenario: ScenarioOpt = "scenario1", agents: AgentsOpt = None,
+           fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep, seed: SeedOpt = None,
+           plots: Annotated[bool, typer.Option(help="Write plots/*.png.")] = True) -> None:
+    """The recorder: keeps what the fleet publishes and writes the run directory at the end."""
+    from dfcoa_net.recorder.process import run_recorder
+
+    sc, grid, net = _setup(ctx, "recorder", 0, scenario, agents, seed, connect, fleet)
+    raise typer.Exit(run_recorder(sc, grid, net, out, mode, plots=plots))
+
+
+@app.command()
+def router(
+    ctx: typer.Context,
+    listen: Annotated[list[str], typer.Option(help="Endpoint to listen on, e.g. "
+                                              "tcp/127.0.0.1:7447 (repeatable).")],
+    connect: Annotated[list[str] | None, typer.Option(
+        help="Another host's router to link to (repeatable).")] = None,
+    lease_s: Annotated[float, typer.Option(min=0.2, help="Zenoh lease in seconds.")] = 1.0,
+) -> None:
+    """Run this host's Zenoh router (router mode of the Python library) until Ctrl-C."""
+    from dfcoa_net.router.process import run_router
+
+    setup_logging(log_config(ctx), "router", 0)
+    try:
+        net = NetworkConfig(listen=listen, connect=connect or [], lease_s=lease_s)
+        raise typer.Exit(run_router(net))
+    except (ValidationError, ValueError) as exc:
+        raise fail(str(exc)) from exc

@@ -1,0 +1,147 @@
+"""Commands that work in this process: scenarios, validate, simulate, report, plan."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from dfcoa_net.cli.app import (
+    AgentsOpt,
+    SeedOpt,
+    Shape,
+    VfhProfile,
+    app,
+    console,
+    err_console,
+    fail,
+    fleet_overrides,
+    load,
+)
+from dfcoa_net.config import ConfigError
+from dfcoa_net.maps import MapError
+
+
+@app.command()
+def scenarios() -> None:
+    """List the bundled scenarios."""
+    from dfcoa_net.loader import bundled_scenarios, load_scenario
+
+    for name, path in bundled_scenarios().items():
+        sc, _ = load_scenario(path)
+        console.print(f"[bold]{name}[/bold]  {sc.description}  ({path})", highlight=False)
+
+
+@app.command()
+def validate(
+    file: Annotated[Path, typer.Argument(help="A scenario TOML file.")],
+    draw: Annotated[Path | None,
+                    typer.Option(help="Also draw the map and plan to this PNG.")] = None,
+) -> None:
+    """Check a scenario file: parse, validate every field, build its map and plan its path."""
+    from dfcoa_net.leader.core import PlanningError, make_plan
+
+    scenario, grid = load(str(file), {})
+    try:
+        plan = make_plan(scenario, grid)
+    except PlanningError as exc:
+        raise fail(f"{file}: {exc}") from exc
+    console.print(f"{file}: ok ({scenario.name}: map {grid.cols}x{grid.rows} cells at "
+                  f"{grid.resolution_m} m, {grid.components[1]} obstacle components, plan "
+                  f"{plan.length_m:.1f} m in {len(plan.waypoints)} waypoints)", highlight=False)
+    if draw is not None:
+        from dfcoa_net.rundir.plots import plot_scenario
+
+        plot_scenario(grid, plan.waypoints, scenario.start, scenario.goal,
+                      f"{scenario.name}: VL plan {plan.length_m:.1f} m", draw)
+
+
+@app.command()
+def simulate(
+    scenario: Annotated[str, typer.Argument(help="Bundled scenario name or TOML file.")] = (
+        "scenario1"),
+    agents: AgentsOpt = None,
+    seed: SeedOpt = None,
+    out: Annotated[Path | None,
+                   typer.Option(help="Run directory (default runs/<utc>-<scenario>).")] = None,
+    shape: Annotated[Shape | None, typer.Option(help="Formation shape override.")] = None,
+    vfh_profile: Annotated[VfhProfile | None, typer.Option(help="VFH* parameter profile.")] = None,
+    plots: Annotated[bool, typer.Option(help="Write plots/*.png.")] = True,
+) -> None:
+    """Run a scenario in one process (the reference engine) and write a run directory."""
+    from dfcoa_net.fleet import StartPoseError
+    from dfcoa_net.leader.core import PlanningError
+    from dfcoa_net.rundir.files import default_run_dir
+    from dfcoa_net.rundir.outputs import simulate_to_dir
+    from dfcoa_net.rundir.report import console_table
+
+    sc, grid = load(scenario, fleet_overrides(agents, seed, shape, vfh_profile))
+    if sc.faults:
+        err_console.print(f"note: {len(sc.faults)} [[faults]] in {scenario} are not executed: "
+                          "simulate runs in one process; faults need the networked run",
+                          highlight=False, soft_wrap=True)
+    run_dir = out or default_run_dir(sc.name)
+    try:
+        metrics = simulate_to_dir(sc, grid, run_dir, plots=plots, console=console)
+    except (StartPoseError, PlanningError) as exc:
+        raise fail(str(exc)) from exc
+    console.print(console_table(metrics))
+    console.print(f"run directory: {run_dir}", highlight=False)
+    if metrics.get("interrupted"):
+        err_console.print(f"interrupted at t = {metrics['ticks'] * sc.dt_s:.1f} s; the figures "
+                          "cover the part that ran")
+        raise typer.Exit(130)
+
+
+@app.command()
+def report(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> None:
+    """Rebuild metrics.json, report.md and plots/ of a run directory from its recording."""
+    from dfcoa_net.rundir.outputs import rebuild_report
+    from dfcoa_net.rundir.report import console_table
+
+    try:
+        metrics = rebuild_report(run_dir)
+    except FileNotFoundError as exc:
+        raise fail(f"{run_dir}: {exc}") from exc
+    console.print(console_table(metrics))
+
+
+def _xy(text: str, what: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise fail(f"--{what}: expected X,Y, got {text!r}") from exc
+    return x, y
+
+
+@app.command()
+def plan(
+    map_: Annotated[str, typer.Argument(
+        metavar="MAP", help="Scenario name/TOML, ROS map YAML or MovingAI .map.")],
+    start: Annotated[str, typer.Option(
+        help="X,Y: metres for scenarios/ROS maps, cells (col,row) for .map.")],
+    goal: Annotated[str, typer.Option(help="X,Y like --start.")],
+    method: Annotated[str, typer.Option(help="classic or improved.")] = "improved",
+    inflation: Annotated[float | None, typer.Option(
+        min=0, help="Obstacle inflation in metres (default: the scenario's leader setting; "
+        "0 for ROS maps).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Plan one path with classic or improved A* and print its statistics."""
+    from dfcoa_net.cli.plan import plan_command
+
+    if method not in ("classic", "improved"):
+        raise fail(f"--method: expected classic or improved, got {method!r}")
+    try:
+        result = plan_command(map_, _xy(start, "start"), _xy(goal, "goal"), method, inflation)
+    except (ConfigError, MapError, ValueError) as exc:
+        raise fail(str(exc)) from exc
+    if as_json:
+        console.print_json(json.dumps(result))
+    else:
+        for k, v in result.items():
+            if k != "path":
+                console.print(f"{k}: {v}", highlight=False)
+        console.print(f"path: {len(result['path'])} waypoints", highlight=False)

@@ -1,0 +1,128 @@
+"""What every process derives identically from the scenario (docs/design.md sections 1 and 3).
+
+The plan of the virtual leader, the formation slots, the start poses on them, the seeded random
+stream of each role, and the mission's stop rule. The in-process engine and every process shell
+build these from the same scenario with these functions, so a networked lockstep run and
+``simulate`` start from the same state and end on the same tick: ``world_rng``/``agent_rng``
+are the single place that decides the random streams, seeded from (seed, role).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from dfcoa_net.agents.core import AgentCore, warmup
+from dfcoa_net.config import Scenario
+from dfcoa_net.control.formation import slot_offsets, slot_targets
+from dfcoa_net.leader.core import VirtualLeader, make_plan
+from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.planning import WorldPlan
+from dfcoa_net.planning.astar import warmup as planning_warmup
+from dfcoa_net.state import VLState
+from dfcoa_net.world.lidar import warmup as lidar_warmup
+from dfcoa_net.world.sim import WorldSim
+
+
+class StartPoseError(ValueError):
+    """A formation slot at the start lies inside an obstacle or outside the map."""
+
+
+def world_rng(seed: int) -> np.random.Generator:
+    return np.random.default_rng([seed, 0])
+
+
+def agent_rng(seed: int, agent_id: int) -> np.random.Generator:
+    return np.random.default_rng([seed, agent_id])
+
+
+def initial_poses(vl_pose: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Agents start on their slots with the VL's heading (paper Eq. 4-5)."""
+    xy = slot_targets(vl_pose, offsets)
+    return np.column_stack([xy, np.full(len(xy), vl_pose[2])])
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What every process derives identically from the scenario: plan, slots, start poses.
+    The fleet's size and seed are the scenario's (``formation.n_agents``, ``seed``)."""
+
+    scenario: Scenario
+    grid: OccupancyGrid
+    plan: WorldPlan
+    offsets: np.ndarray
+    poses0: np.ndarray
+
+    @property
+    def n_agents(self) -> int:
+        return self.scenario.formation.n_agents
+
+    @property
+    def seed(self) -> int:
+        return self.scenario.seed
+
+
+def fleet_setup(scenario: Scenario, grid: OccupancyGrid) -> Setup:
+    """Plan the VL's path and place the agents on their slots; refuse impossible starts."""
+    plan = make_plan(scenario, grid)
+    offsets = slot_offsets(scenario.formation, scenario.formation.n_agents)
+    poses0 = initial_poses(VirtualLeader(scenario, plan).pose, offsets)
+    probe = WorldSim(grid, scenario.robot, scenario.lidar, scenario.odometry, [], poses0,
+                     scenario.dt_s, world_rng(scenario.seed))  # the world's own contact test
+    clearance = probe.map_clearance_m(poses0[:, :2])
+    inside = np.flatnonzero(clearance < scenario.robot.body_radius_m)
+    if len(inside):
+        where = ", ".join(f"agent {i + 1} at ({poses0[i, 0]:.2f}, {poses0[i, 1]:.2f})"
+                          for i in inside)
+        raise StartPoseError(f"{scenario.name}: {where} would start inside an obstacle or "
+                             f"outside the map; choose another formation shape, spacing or start")
+    return Setup(scenario, grid, plan, offsets, poses0)
+
+
+def make_world(setup: Setup) -> WorldSim:
+    sc = setup.scenario
+    return WorldSim(setup.grid, sc.robot, sc.lidar, sc.odometry, list(sc.disturbances),
+                    setup.poses0, sc.dt_s, world_rng(setup.seed))
+
+
+def make_agent(setup: Setup, agent_id: int, likelihood_field=None,
+               pose: np.ndarray | None = None, cov: np.ndarray | None = None) -> AgentCore:
+    """Agent ``agent_id``'s core on its slot (or at ``pose`` with ``cov``, after a restart)."""
+    # compile (or load from numba's cache) the pipeline's kernels now, before the agent process
+    # declares itself alive, so no tick pays for compilation
+    warmup()
+    i = agent_id - 1
+    return AgentCore(agent_id, setup.scenario, setup.grid, setup.offsets[i],
+                     setup.poses0[i] if pose is None else pose,
+                     agent_rng(setup.seed, agent_id), likelihood_field=likelihood_field,
+                     initial_cov=cov)
+
+
+def warm_kernels() -> float:
+    """Compile (or load from numba's cache) every kernel of a fleet once, in this process,
+    before the fleet starts: on a fresh install each process would otherwise compile the same
+    kernels at the same time (about 13 s each on two cores) and race the world's start-up
+    timeout. Returns the seconds it took."""
+    t0 = time.monotonic()
+    for warm in (planning_warmup, lidar_warmup, warmup):
+        warm()
+    return time.monotonic() - t0
+
+
+class StopRule:
+    """The mission ends ``settle_s`` after the VL first reports the goal, or at the duration cap
+    (``n_ticks``): the one rule the engine and the world shell both apply."""
+
+    def __init__(self, scenario: Scenario):
+        self.n_ticks = scenario.n_ticks
+        self._settle_ticks = int(round(scenario.settle_s / scenario.dt_s))
+        self.goal_tick: int | None = None
+
+    def done_after(self, k: int, vl: VLState | None) -> bool:
+        """Whether tick ``k`` (with the VL state it used) was the last one."""
+        if vl is not None and vl.goal_reached and self.goal_tick is None:
+            self.goal_tick = k
+        return (self.goal_tick is not None and k - self.goal_tick >= self._settle_ticks) or (
+            k + 1 >= self.n_ticks)

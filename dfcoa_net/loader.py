@@ -1,0 +1,90 @@
+"""Reading configuration files: scenario and experiment TOML, bundled or given by path.
+
+The one place that turns a file into a validated model of ``dfcoa_net.config``; every error is a
+``ConfigError`` that names the file, the field and the reason, one line per problem.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from dfcoa_net.config import ConfigError, ExperimentConfig, Scenario
+
+
+def bundled_scenarios() -> dict[str, Path]:
+    """The scenario files shipped in ``dfcoa_net.configs`` (the repository's ``configs/``)."""
+    from importlib import resources
+
+    root = Path(str(resources.files("dfcoa_net.configs")))
+    return {p.stem: p for p in sorted(root.glob("*.toml"))}
+
+
+def resolve_scenario(name_or_path: str | Path) -> Path:
+    """A bundled scenario name (``scenario1``) or a path to a TOML file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    found = bundled_scenarios()
+    if str(name_or_path) in found:
+        return found[str(name_or_path)]
+    raise ConfigError(f"{name_or_path}: no such scenario file, and not a bundled scenario "
+                      f"(bundled: {', '.join(found) or 'none'})")
+
+
+def format_validation_error(source: str, err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
+        lines.append(f"{source}: {loc}: {e['msg']}")
+    return "\n".join(lines)
+
+
+def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
+    """Read and validate a scenario TOML; returns the model and the file's directory.
+
+    Raises ``ConfigError`` naming the file, the field and the reason.
+    """
+    p = Path(path)
+    try:
+        raw = tomllib.loads(p.read_text())
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{p}: file not found") from exc
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read ({exc.strerror})") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML ({exc})") from exc
+    raw.setdefault("name", p.stem)
+    try:
+        sc = Scenario.model_validate(raw)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(str(p), exc)) from exc
+    if sc.map.path and not Path(sc.map.path).is_absolute():
+        # resolve now, so a resolved scenario written into a run directory still finds its map
+        sc = sc.with_overrides(**{"map.path": str((p.parent / sc.map.path).resolve())})
+    return sc, p.parent.resolve()
+
+
+def bundled_experiments() -> dict[str, Path]:
+    """The sweeps shipped in ``configs/experiments/`` (issue 4's figures), by name."""
+    from importlib import resources
+
+    root = Path(str(resources.files("dfcoa_net.configs"))) / "experiments"
+    return {p.stem: p for p in sorted(root.glob("*.toml"))}
+
+
+def load_experiment(path: str | Path) -> ExperimentConfig:
+    """Read and validate an experiment TOML; ``ConfigError`` names the file, field, reason."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text())
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{p}: file not found") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML ({exc})") from exc
+    try:
+        return ExperimentConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(str(p), exc)) from exc

@@ -1,0 +1,68 @@
+"""From a Recording to ``metrics.json``: the glue between the engine's arrays and ``metrics``.
+
+Adds what only a run knows: collisions per tick, the goal check on the formation (the VL must
+reach the goal *and* the live UGVs' centroid must end within ``goal_radius_m + tau_c_m`` of it),
+the VFH profile used, and the planner's statistics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dfcoa_net.config import Scenario
+from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.metrics.core import RunArrays, compute_metrics, latency_stats, metric_series
+from dfcoa_net.metrics.faults import fault_table
+from dfcoa_net.recording import Recording
+
+
+def run_arrays(rec: Recording) -> RunArrays:
+    return RunArrays(rec.t_s, rec.poses, rec.twists, rec.alive, rec.vl_pose, rec.vl_twist,
+                     rec.offsets, rec.est_pose)
+
+
+def collisions_per_tick(rec: Recording) -> np.ndarray:
+    per_tick = np.zeros(rec.ticks, dtype=int)
+    for tick, _i, _kind in rec.collisions:
+        per_tick[tick] += 1
+    return per_tick
+
+
+def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
+                window: tuple[float, float] | None = None,
+                series: dict | None = None, invalid_messages: int = 0) -> tuple[dict, dict]:
+    run = run_arrays(rec)
+    series = series if series is not None else metric_series(run, scenario.metrics, grid)
+    networked = rec.run_mode != "simulate"  # wall-clock figures only where there is a network
+    lat = np.asarray(rec.latency_ms, dtype=float)
+    finite = np.isfinite(lat)
+    m = compute_metrics(run, scenario.metrics, grid, window=window, series=series,
+                        collisions=collisions_per_tick(rec), goal_xy=tuple(scenario.goal),
+                        invalid_messages=invalid_messages,
+                        deadline_misses=np.asarray(rec.deadline_misses, dtype=int),
+                        latency_ms=lat[finite] if networked else None,
+                        latency_t_s=(np.broadcast_to(np.asarray(rec.t_s)[:, None], lat.shape)
+                                     [finite] if networked else None),
+                        goal_radius_m=scenario.leader.goal_radius_m, scenario=rec.scenario_name,
+                        seed=rec.seed, mode=rec.run_mode)
+    live = rec.alive[-1] & np.isfinite(rec.poses[-1, :, 0])
+    centroid = rec.poses[-1, live, :2].mean(axis=0) if live.any() else np.full(2, np.nan)
+    final_err = float(np.hypot(*(centroid - rec.goal)))
+    m["vl_goal_reached"] = m["goal_reached"]
+    m["final_centroid_goal_distance_m"] = final_err if np.isfinite(final_err) else None
+    m["goal_reached"] = bool(m["goal_reached"]) and bool(
+        final_err <= scenario.leader.goal_radius_m + scenario.metrics.tau_c_m)
+    if not m["goal_reached"]:
+        m["time_to_goal_s"] = None  # one meaning of "goal": the formation, not only the VL
+    m["interrupted"] = rec.interrupted
+    comp = np.asarray(rec.compute_ms, dtype=float)
+    m["agent_compute_ms"] = (latency_stats(comp[np.isfinite(comp)]) if networked else None)
+    m["vfh_profile"] = scenario.vfh.profile
+    m["formation_shape"] = scenario.formation.shape
+    # wall-clock figures stay out of metrics.json (same seed => same bytes); see timing.json
+    m["planner"] = {"method": scenario.leader.planner.method,
+                    **{k: v for k, v in rec.plan_stats.items() if k != "seconds"}}
+    if window is None and any(e["source"] == "supervisor" for e in rec.events):
+        # wall-clock delays (detection, takeover) make a faulted run's metrics.json vary
+        m["faults"] = fault_table(rec, run, scenario, grid, series, collisions_per_tick(rec))
+    return m, series

@@ -1,0 +1,153 @@
+"""The process scaffold: what every role's shell is built on (docs/design.md section 1).
+
+A shell reads as *open, subscribe, step, publish*::
+
+    with ProcessShell("agent", 3, net, Limits.of(scenario)) as sh:
+        sh.subscribe("vl_state", keys.vl_state(sh.fleet), on_vl)      # decoded, checked
+        cmd_pub = sh.publisher(keys.cmd(sh.fleet, 3))
+        sh.leave_with_world()
+        sh.ready()                     # the liveliness token: after the subscriptions
+        while sh.running(0.05):
+            ...
+
+``ProcessShell`` owns, for one process: its Zenoh session (``FleetSession``), the message
+``Limits``, the ``DropCounter``, the SIGINT/SIGTERM stop event, the tick-freshness gate (the
+one ``Freshness``), its liveliness token, the watch on the world's end, and on exit the drop
+summary line and a close with a timeout. Handlers get decoded messages only: a payload that
+does not decode, or that the freshness gate refuses, is counted and dropped, never raised.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+from collections.abc import Callable, Hashable
+
+from dfcoa_net.config import NetworkConfig
+from dfcoa_net.net import keys, messages
+from dfcoa_net.net.gate import DropCounter, Freshness
+from dfcoa_net.net.session import FleetSession
+from dfcoa_net.net.validate import DecodeError
+
+
+def stop_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM (only the main thread may install handlers)."""
+    stop = threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+class ProcessShell:
+    """One process of the fleet: ``role`` and ``ident`` name its liveliness token."""
+
+    def __init__(self, role: str, ident: str | int, net: NetworkConfig,
+                 limits: messages.Limits = messages.DEFAULT_LIMITS, mode: str = "client",
+                 signals: bool = True):
+        self.role, self.ident = role, str(ident)
+        self.net, self.limits, self._mode, self._signals = net, limits, mode, signals
+        self.fleet = keys.check_fleet(net.fleet)
+        self.log = logging.getLogger(f"dfcoa.{role}")
+        self.drops = DropCounter(log=self.log.warning)
+        self._fresh = Freshness()
+        self.stop = threading.Event()
+        self.fs: FleetSession | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def __enter__(self) -> ProcessShell:
+        # ``signals=False``: a caller that keeps SIGINT for itself (the supervisor's Ctrl-C)
+        if self._signals:
+            self.stop = stop_on_signals()
+        self.fs = FleetSession(self.net, self._mode)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        (self.log.info if self.drops.total else self.log.debug)(self.drops.summary())
+        if self.fs is not None and not self.fs.close():
+            self.log.warning("the zenoh session did not close within %.1f s",
+                             self.net.close_timeout_s)
+
+    def ready(self, ident: str | int | None = None) -> None:
+        """Declare this process's liveliness token (``ident`` overrides the shell's, e.g. a
+        standby leader that becomes the primary). Call it after the subscriptions: the token
+        is the fleet's readiness protocol, so it must mean ready."""
+        self.fs.declare_alive(self.role, self.ident if ident is None else ident)
+
+    def running(self, poll_s: float) -> bool:
+        """Wait up to ``poll_s``; False once the process is asked to stop."""
+        return not self.stop.wait(poll_s)
+
+    # ------------------------------------------------------------------ messages
+    def subscribe(self, kind: str, key: str, handler: Callable[[str, object], None],
+                  agent_id: int | None = None):
+        """``handler(key, message)`` for every ``kind`` payload on ``key`` that decodes under
+        this shell's limits (``agent_id``: the id the key names, which the payload must
+        carry); the rest are counted and dropped."""
+
+        def on_payload(k: str, payload: bytes) -> None:
+            try:
+                msg = messages.decode(kind, payload, self.limits, agent_id=agent_id)
+            except DecodeError as exc:
+                self.drops.note(exc)
+                return
+            handler(k, msg)
+
+        return self.fs.subscribe(key, on_payload)
+
+    def subscribe_raw(self, key: str, handler: Callable[[str, bytes], None]):
+        """``handler(key, payload)`` with the undecoded bytes (the recorder decodes by key)."""
+        return self.fs.subscribe(key, handler)
+
+    def publisher(self, key: str, reliable_block: bool = True):
+        return self.fs.publisher(key, reliable_block)
+
+    def drop(self, topic: str, reason: str, detail: str = "") -> None:
+        """Count (and rate-limited, log) a message refused after decoding."""
+        self.drops.note(DecodeError(topic, reason, detail))
+
+    def fresh(self, topic: str, source: Hashable, tick: int, seq: int = -1, *,
+              horizon: int | None = None) -> bool:
+        """The freshness gate: True when ``(tick, seq)`` is newer than the last accepted from
+        ``source`` (and not past ``horizon``); else the message is counted as dropped."""
+        reason = self._fresh.check(source, tick, seq, horizon=horizon)
+        if reason is not None:
+            self.drop(topic, reason, f"tick {tick}")
+        return reason is None
+
+    # ------------------------------------------------------------------ the fleet
+    def watch_alive(self, callback: Callable[[str, str, bool], None],
+                    role: str | None = None) -> None:
+        self.fs.watch_alive(callback, role)
+
+    def leave_with_world(self) -> None:
+        """Stop when the mission is over: the world declared its ``done`` token, or its token
+        has been gone for ``NetworkConfig.world_gone_s`` (it was killed, or this process is
+        cut off for good). A token lost for less (a partition, a freeze, a reconnect) is not
+        the end."""
+        gone, back = threading.Event(), threading.Event()
+
+        def on_alive(_role: str, ident: str, up: bool) -> None:
+            if ident == "done" and up:
+                self.stop.set()
+            elif ident == "0" and not up:
+                back.clear()
+                gone.set()
+            elif ident == "0":
+                gone.clear()
+                back.set()
+
+        def watchdog() -> None:
+            while not self.stop.is_set():
+                if gone.wait(0.5) and not back.wait(self.net.world_gone_s):
+                    if gone.is_set() and not self.stop.is_set():
+                        self.log.warning("the world has gone and did not come back")
+                        self.stop.set()
+
+        threading.Thread(target=watchdog, name="world-watchdog", daemon=True).start()
+        self.watch_alive(on_alive, role="world")
+
+    def declare_done(self) -> None:
+        """The world's last word: the mission is over (see ``leave_with_world``)."""
+        self.fs.declare_alive("world", "done")

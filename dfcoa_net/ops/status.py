@@ -1,0 +1,42 @@
+"""``dfcoa-net status``: the live processes of a fleet (from liveliness) and their last tick.
+
+It asks the router for every liveliness token of the fleet, then listens for ``listen_s`` to
+the clock, the VL state and every agent's status to report the newest tick each one published.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from dfcoa_net.config import NetworkConfig
+from dfcoa_net.net import keys
+from dfcoa_net.net.scaffold import ProcessShell
+
+
+def fleet_status(net: NetworkConfig, listen_s: float = 1.0) -> list[dict]:
+    last: dict[tuple[str, str], int] = {}
+    lock = threading.Lock()
+
+    def newest(role: str, ident: str, tick: int) -> None:
+        with lock:
+            last[(role, ident)] = max(tick, last.get((role, ident), -1))
+
+    with ProcessShell("supervisor", "status", net, signals=False) as sh:
+        alive: set[tuple[str, str]] = set()
+        replies = sh.fs.session.liveliness().get(keys.all_alive(sh.fleet), timeout=listen_s)
+        for reply in replies:
+            if reply.ok is not None:
+                parsed = keys.parse_alive(str(reply.ok.key_expr), sh.fleet)
+                if parsed is not None:
+                    alive.add(parsed)
+        sh.subscribe("clock", keys.clock(sh.fleet), lambda _k, c: newest("world", "0", c.tick))
+        sh.subscribe("vl_state", keys.vl_state(sh.fleet),
+                     lambda _k, vl: newest("leader", "primary", vl.tick))
+        sh.subscribe("status", keys.all_status(sh.fleet),
+                     lambda _k, st: newest("agent", str(st.agent_id), st.tick))
+        time.sleep(listen_s)
+    order = {r: i for i, r in enumerate(keys.ROLES)}
+    rows = [{"role": r, "id": i, "last_tick": last.get((r, i))} for r, i in alive]
+    return sorted(rows, key=lambda x: (order.get(x["role"], 99),
+                                       int(x["id"]) if x["id"].isdigit() else 0, x["id"]))

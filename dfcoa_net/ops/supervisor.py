@@ -1,0 +1,283 @@
+"""``run_fleet``: start a whole fleet as separate OS processes, watch it, stop it cleanly.
+
+The public library call behind ``dfcoa-net up``, ``experiment`` and ``bench up``: give it a
+``RunRequest`` (``dfcoa_net.ops.request.resolve_request``), get a ``FleetResult``. It runs in
+named phases (docs/design.md section 1), like a lifecycle node:
+
+1. configure: compile the kernels once, pick the router endpoint, set up the fault schedule;
+2. start the router (unless ``connect`` names one) and wait for it by protocol: the supervisor
+   opens its own session to it (role ``supervisor``) and waits for the router's token;
+3. start the roles (recorder, leader, standby, agents, world), each a child process with its
+   log in ``RUN_DIR/logs/<name>.log``, and wait until every one declared its liveliness token;
+4. run: apply the fault schedule on the world's clock, the restart policy to unexpected deaths,
+   sample memory and CPU, until the world exits (the mission ended);
+5. drain: leader and agents leave by themselves, the recorder writes the run directory;
+6. shut down: every child still running is stopped by its own pid, the session closed.
+
+No phase reads another process's log: readiness is liveliness tokens and the world's clock.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from dfcoa_net.config import Mode, NetworkConfig
+from dfcoa_net.fleet import warm_kernels
+from dfcoa_net.net import keys
+from dfcoa_net.net.scaffold import ProcessShell
+from dfcoa_net.ops.fault_runner import FaultRunner
+from dfcoa_net.ops.procs import Proc, ProcessGroup, free_port
+from dfcoa_net.ops.request import RunRequest
+
+# a role's liveliness token (role, id) per process name (a router's is outside the fleet)
+_TOKENS = {"recorder": ("recorder", "0"), "leader": ("leader", "primary"),
+           "leader-standby": ("leader", "standby"), "world": ("world", "0")}
+
+
+def token_of(name: str) -> tuple[str, str]:
+    return _TOKENS.get(name) or ("agent", name.removeprefix("agent"))
+
+
+@dataclass
+class FleetResult:
+    """How the run ended: the exit code, the processes, and when the world's clock was seen."""
+
+    rc: int
+    procs: ProcessGroup
+    started_at_s: float  # Unix time of the supervisor's start
+    first_tick_at_s: float | None = None  # Unix time clock(0) reached the supervisor
+    last_tick_at_s: float | None = None
+    last_tick: int = -1
+
+
+class _Watch:
+    """The supervisor's own view of the fleet: tokens seen, the newest clock tick."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.alive: set[tuple[str, str]] = set()
+        self.tick, self.first_at, self.last_at = -1, None, None
+
+    def on_clock(self, _key: str, clock) -> None:
+        with self.lock:
+            if clock.tick > self.tick:
+                self.tick, self.last_at = clock.tick, time.time()
+                self.first_at = self.first_at or self.last_at
+
+    def on_alive(self, role: str, ident: str, up: bool) -> None:
+        with self.lock:
+            (self.alive.add if up else self.alive.discard)((role, ident))
+
+    def has(self, role: str, ident: str | None = None) -> bool:
+        with self.lock:
+            return any(r == role and (ident is None or i == ident) for r, i in self.alive)
+
+    def newest_tick(self) -> int:
+        with self.lock:
+            return self.tick
+
+
+class Supervisor:
+    """One run of one fleet on this host; ``run_fleet`` drives its phases in order."""
+
+    def __init__(self, req: RunRequest, echo: Callable[[str], None] = print):
+        self.req, self.echo = req, echo
+        self.sc = req.scenario
+        self.policy = self.sc.supervisor
+        self.group = ProcessGroup(req.run_dir, req.log)
+        self.watch = _Watch()
+        self.shell: ProcessShell | None = None
+        self.world: Proc | None = None
+        self.endpoint = req.connect or f"tcp/127.0.0.1:{free_port()}"
+        self.faults = FaultRunner(list(self.sc.faults), self.endpoint, self.sc.dt_s, self.group,
+                                  lambda name: self.start(name, resume=True), echo, self.sc.seed)
+        self.net = NetworkConfig(fleet=req.fleet, connect=[self.endpoint])
+        self.result = FleetResult(1, self.group, time.time())
+        self.failed = False  # a process died and the policy could not bring it back
+
+    # ------------------------------------------------------------------ processes
+    def args_for(self, name: str, resume: bool) -> list[str]:
+        if name == "router":
+            return ["router", "--listen", self.endpoint]
+        common = ["--connect", self.faults.endpoint_for(name), "--fleet", self.req.fleet,
+                  "--scenario", str(self.req.scenario_file), "--mode", self.req.mode.value]
+        if name == "recorder":
+            return ["record", *common, "--out", str(self.req.run_dir)]
+        if name.startswith("leader"):
+            return ["leader", *common, *(["--standby"] if resume or name != "leader" else [])]
+        if name == "world":
+            return ["world", *common, "--speed", str(self.req.speed)]
+        ckpt = self.req.run_dir / "checkpoints"
+        ckpt.mkdir(parents=True, exist_ok=True)
+        return ["agent", "--id", name.removeprefix("agent"), *common,
+                "--checkpoint", str(ckpt / f"{name}.json"), *(["--resume"] if resume else [])]
+
+    def start(self, name: str, resume: bool = False) -> Proc:
+        # the recorder only listens: it yields the CPU to the tick's critical path
+        return self.group.start(name, self.args_for(name, resume), expected_exit=name != "router",
+                                nice=10 if name == "recorder" else 0)
+
+    def _check(self) -> int | None:
+        """Apply the restart policy to a process that died unexpectedly; 1 when it cannot."""
+        bad = self.group.failed()
+        if bad is None:
+            return None
+        if bad is not self.world and self.policy.restart == "on-failure" and (
+                bad.restarts < self.policy.restart_max):
+            backoff = self.policy.restart_backoff_s * 2 ** bad.restarts
+            self.echo(f"warning: {bad.name} (pid {bad.popen.pid}) exited with "
+                      f"{bad.popen.returncode}; restarting it in {backoff:.1f} s")
+            bad.faulted = True  # handled
+            time.sleep(backoff)
+            self.start(bad.name, resume=True).restarts = bad.restarts + 1
+            return None
+        self.echo(f"error: {bad.name} (pid {bad.popen.pid}) exited with "
+                  f"{bad.popen.returncode}\n{bad.tail()}")
+        self.failed = True
+        return 1
+
+    # ------------------------------------------------------------------ phases
+    def configure(self) -> int | None:
+        took = warm_kernels()
+        if took > 2.0:
+            self.echo(f"compiled the numba kernels in {took:.1f} s (cached from now on)")
+        return None
+
+    def connect(self) -> int | None:
+        """Start the router (unless given one) and join the fleet once it accepts us."""
+        router = None if self.req.connect else self.start("router")
+        end = time.monotonic() + self.net.startup_timeout_s
+        while self.shell is None:
+            try:
+                shell = ProcessShell("supervisor", "0", self.net, signals=False).__enter__()
+            except Exception:  # noqa: BLE001 - zenoh's ZError: nobody listens there yet
+                if time.monotonic() > end or (router and router.popen.poll() is not None):
+                    self.echo(f"error: no router at {self.endpoint}"
+                              + (f"\n{router.tail()}" if router else ""))
+                    return 1
+                time.sleep(0.05)
+                continue
+            self.shell = shell
+        self.shell.subscribe("clock", keys.clock(self.shell.fleet), self.watch.on_clock)
+        self.shell.watch_alive(self.watch.on_alive)
+        self.shell.ready()
+        events = self.shell.publisher(keys.events(self.shell.fleet))
+        self.faults.attach(self.watch.newest_tick, events.put)
+        if router is not None and not self._wait(lambda: bool(self.shell.fs.routers(0.2))):
+            if not self.failed:
+                self.echo(f"error: the router did not declare itself\n{router.tail()}")
+            return 1
+        return None
+
+    def start_roles(self) -> int | None:
+        sel = self.req.selection
+        for role in ("recorder", "leader"):
+            if role in sel.roles:
+                self.start(role)
+        if "leader" in sel.roles and self.req.standby:
+            self.start("leader-standby")
+        for i in sel.agent_ids:
+            self.start(f"agent{i}")
+        self.world = self.start("world") if "world" in sel.roles else None
+        self.echo(f"fleet '{self.req.fleet}' via {self.endpoint}: " + ", ".join(
+            f"{p.name} (pid {p.popen.pid})" for p in self.group.procs))
+        return None
+
+    def wait_ready(self) -> int | None:
+        """Every process started here has declared its token (the world then starts)."""
+        names = [p.name for p in self.group.current() if p.name != "router"]
+        if not self._wait(lambda: all(self.watch.has(*token_of(n)) for n in names)):
+            if not self.failed:
+                missing = [n for n in names if not self.watch.has(*token_of(n))]
+                self.echo(f"error: not ready after {self.net.startup_timeout_s:.0f} s: "
+                          + ", ".join(missing))
+            return 1
+        return None
+
+    def run(self) -> int | None:
+        """Until the world exits (or, on a host without it, every process here has left)."""
+        next_sample = 0.0
+        while True:
+            self.faults.poll()
+            if (rc := self._check()) is not None:
+                return rc
+            if self.world is not None and self.world.popen.poll() is not None:
+                return None
+            workers = [p for p in self.group.current() if p.name != "router"]
+            if self.world is None and all(p.popen.poll() is not None for p in workers):
+                return 0
+            if time.monotonic() >= next_sample:
+                for p in self.group.current():
+                    p.sample_rss()
+                next_sample = time.monotonic() + 0.5
+            time.sleep(0.02)
+
+    def drain(self) -> int:
+        self.faults.release()
+        for p in self.group.current():  # leader and agents leave by themselves; wait, insist
+            if p.name.startswith(("agent", "leader")):
+                try:
+                    p.popen.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    self.group.stop(p)
+        recorder = self.group.find("recorder")
+        if recorder is not None:
+            try:
+                recorder.popen.wait(timeout=120)
+            except subprocess.TimeoutExpired:
+                self.group.stop(recorder)
+            if recorder.popen.returncode != 0:
+                self.echo(f"error: recorder exited with {recorder.popen.returncode}\n"
+                          f"{recorder.tail()}")
+                return 1
+        bad = self.group.failed()
+        if bad is not None and bad.name != "router":
+            self.echo(f"error: {bad.name} exited with {bad.popen.returncode}\n{bad.tail()}")
+            return 1
+        return 0
+
+    def shut_down(self) -> None:
+        self.faults.release()
+        if self.shell is not None:  # while the router is still there to say goodbye to
+            self.shell.__exit__(None, None, None)
+        self.group.stop_all()
+        self.faults.close()
+
+    def _wait(self, pred, step_s: float = 0.05) -> bool:
+        """Poll ``pred`` (and the processes) up to the start-up timeout."""
+        end = time.monotonic() + self.net.startup_timeout_s
+        while not pred():
+            if time.monotonic() > end or self._check() is not None:
+                return False
+            time.sleep(step_s)
+        return True
+
+
+def run_fleet(req: RunRequest, echo: Callable[[str], None] = print) -> FleetResult:
+    """Run the mission of ``req`` on this host (see the module docstring for the phases)."""
+    sup = Supervisor(req, echo)
+    rc: int | None = None
+    try:
+        for phase in (sup.configure, sup.connect, sup.start_roles, sup.wait_ready, sup.run):
+            rc = phase()
+            if rc is not None:
+                break
+        else:
+            rc = sup.drain()
+    except KeyboardInterrupt:
+        echo("interrupted: stopping the fleet")
+        rc = 130
+    finally:
+        sup.shut_down()
+    res = sup.result
+    res.rc = rc
+    res.first_tick_at_s, res.last_tick_at_s = sup.watch.first_at, sup.watch.last_at
+    res.last_tick = sup.watch.tick
+    return res
+
+
+__all__ = ["FleetResult", "Mode", "RunRequest", "run_fleet"]

@@ -1,0 +1,82 @@
+"""The run directory's files: where a run goes, atomic writes, the scenario and the arrays.
+
+Layout (docs/design.md section 9): ``runs/<utc-time>-<scenario>/`` with ``metrics.json`` (every
+figure; wall-clock timings go to ``timing.json`` so that the same seed gives a byte-identical
+``metrics.json``), ``report.md``, ``scenario.toml`` (the resolved scenario), ``arrays.npz`` (the
+recording of a run), ``run.mcap`` (a networked run's messages), ``logs/`` and ``plots/*.png``.
+``write_atomic`` is the one way the project writes a file that must never be half-written: a
+temporary file beside it, then a rename (atomic against a kill).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+from dfcoa_net.config import Scenario
+from dfcoa_net.recording import Recording
+
+
+def default_run_dir(scenario_name: str, root: str | Path = "runs") -> Path:
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    return Path(root) / f"{stamp}-{scenario_name}"
+
+
+def write_atomic(path: Path, data: str | bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and a rename: a kill at any instant
+    leaves the old file or the new one, never half of one. No fsync: a power cut is not in the
+    fault model, and a sync every few ticks would stall the control loop."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    if isinstance(data, bytes):
+        tmp.write_bytes(data)
+    else:
+        tmp.write_text(data)
+    os.replace(tmp, path)
+
+
+def _drop_none(x):
+    if isinstance(x, dict):
+        return {k: _drop_none(v) for k, v in x.items() if v is not None}
+    if isinstance(x, list | tuple):
+        return [_drop_none(v) for v in x]
+    return x
+
+
+def scenario_toml(scenario: Scenario) -> str:
+    return tomli_w.dumps(_drop_none(scenario.model_dump(mode="json")))
+
+
+def save_recording(rec: Recording, path: Path) -> None:
+    """``arrays.npz``: the recording's arrays and, as JSON, everything else."""
+    meta = {"scenario_name": rec.scenario_name, "n_agents": rec.n_agents,
+            "seed": rec.seed, "run_mode": rec.run_mode, "dt_s": rec.dt_s,
+            "plan_stats": rec.plan_stats, "mode_names": list(rec.mode_names),
+            "collisions": [list(c) for c in rec.collisions],
+            "interrupted": rec.interrupted, "events": list(rec.events)}
+    arrays = {k: getattr(rec, k) for k in Recording.ARRAYS}
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
+    np.savez_compressed(tmp, meta=np.array(json.dumps(meta)), **arrays)
+    os.replace(tmp, path)
+
+
+def load_recording(path: Path) -> Recording:
+    with np.load(path, allow_pickle=False) as z:
+        meta = json.loads(str(z["meta"]))
+        arrays = {k: z[k] for k in Recording.ARRAYS}
+    mode_arr = arrays.pop("mode")
+    rec = Recording(meta["scenario_name"], meta["n_agents"], meta["seed"], meta["run_mode"],
+                    meta["dt_s"], arrays.pop("goal"), arrays.pop("offsets"),
+                    arrays.pop("plan_waypoints"), meta["plan_stats"], **arrays)
+    rec.mode = mode_arr
+    rec.mode_names = tuple(meta["mode_names"])
+    rec.collisions = [tuple(c) for c in meta["collisions"]]
+    rec.interrupted = bool(meta.get("interrupted", False))
+    rec.events = list(meta.get("events", []))
+    return rec

@@ -1,0 +1,152 @@
+"""The run's MCAP recording (``run.mcap``): every topic, schemas inside, readable when cut short.
+
+Writing: one channel per Zenoh topic, message encoding ``msgpack``, one JSON-Schema schema per
+message kind describing the map's fields, derived from the message's declaration in
+``dfcoa_net.state`` (so the file is decodable with any msgpack library, without this code).
+Records are written unchunked and the file is flushed every ``flush_every`` messages, so a
+killed recorder leaves a readable prefix.
+
+Reading: ``read_messages`` yields (topic, kind, log_time_ns, payload) in file order and stops
+quietly at a truncated tail.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import Writer
+
+from dfcoa_net.net.schema import Array, Bool, Float, Int, OneOf, Ref, Rows, Spec, Text, Word
+from dfcoa_net.net.validate import SCHEMA_VERSION
+from dfcoa_net.state import MESSAGE_TYPES
+
+
+def _dim(d) -> str:
+    if isinstance(d, Ref):
+        return f"len({d.field})" if d.axis == 0 else f"{d.field}.shape[{d.axis}]"
+    if isinstance(d, tuple):
+        return f"{d[0]}..{d[1]}"
+    return f"0..{d}" if isinstance(d, str) else str(d)
+
+
+def _bounds(spec: Int | Float) -> dict:
+    """``minimum``/``maximum`` where numeric and finite (a named bound is a ``Limits``)."""
+    return {key: b for key, b in (("minimum", spec.lo), ("maximum", spec.hi))
+            if isinstance(b, int | float) and math.isfinite(b)}
+
+
+def _field_schema(spec: Spec) -> dict:
+    """The JSON Schema of one field as it appears in the msgpack map."""
+    match spec:
+        case Int():
+            return {"type": "integer", **_bounds(spec)}
+        case Float():
+            return {"type": "number", **_bounds(spec)}
+        case Bool():
+            return {"type": "boolean"}
+        case Word():
+            return {"type": "string", "pattern": spec.pattern}
+        case Text():
+            return {"type": "string", "maxLength": spec.max_len}
+        case OneOf():
+            return {"type": "string", "enum": list(spec.choices)}
+        case Rows():
+            cols = [_field_schema(c) for c in spec.columns]
+            return {"type": "array", "items": {"type": "array", "prefixItems": cols,
+                                               "minItems": len(cols), "maxItems": len(cols)}}
+        case Array():
+            shape = ", ".join(map(_dim, spec.shape)) + ("," if len(spec.shape) == 1 else "")
+            return {"type": "object", "description": f"little-endian array, shape ({shape})",
+                    "properties": {"dtype": {"const": spec.dtype},
+                                   "shape": {"type": "array", "items": {"type": "integer"},
+                                             "minItems": len(spec.shape),
+                                             "maxItems": len(spec.shape)},
+                                   "data": {"type": "string", "contentEncoding": "binary"}},
+                    "required": ["dtype", "shape", "data"], "additionalProperties": False}
+    raise TypeError(f"no JSON schema for {spec!r}")
+
+
+_TYPES = {cls.__wire__.kind: cls for cls in MESSAGE_TYPES}
+
+
+def schema_json(kind: str) -> bytes:
+    """The JSON Schema of a ``kind`` message's msgpack map, from its declaration in
+    ``dfcoa_net.state`` (docs/design.md section 2)."""
+    fields = {name: _field_schema(spec) for name, spec in _TYPES[kind].__wire__.fields}
+    props = {"v": {"const": SCHEMA_VERSION}, "k": {"const": kind}, **fields}
+    return json.dumps({"title": f"dfcoa.{kind}", "type": "object", "properties": props,
+                       "required": list(props), "additionalProperties": False},
+                      sort_keys=True).encode()
+
+
+class McapLog:
+    def __init__(self, path: Path, flush_every: int = 200):
+        self._fh = open(path, "wb")  # noqa: SIM115 - held open for the recorder's lifetime
+        self._w = Writer(self._fh, use_chunking=False, use_statistics=True)
+        self._w.start(profile="", library="dfcoa-net")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._n = 0
+        self._flush_every = flush_every
+        self._closed = False
+
+    def write(self, topic: str, kind: str, payload: bytes, log_time_ns: int) -> None:
+        if kind not in self._schemas:
+            self._schemas[kind] = self._w.register_schema(f"dfcoa.{kind}", "jsonschema",
+                                                          schema_json(kind))
+        if topic not in self._channels:
+            self._channels[topic] = self._w.register_channel(topic, "msgpack",
+                                                             self._schemas[kind])
+        self._w.add_message(self._channels[topic], log_time_ns, payload, log_time_ns)
+        self._n += 1
+        if self._n % self._flush_every == 0:
+            self._fh.flush()
+
+    def metadata(self, name: str, values: dict[str, str]) -> None:
+        """A named string map (the run's mode, the recorder's drop count, ...)."""
+        self._w.add_metadata(name, {k: str(v) for k, v in values.items()})
+        self._fh.flush()
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._w.finish()
+            self._fh.close()
+
+
+def _records(path: Path) -> Iterator[object]:
+    """Every record in file order, read as a stream (no summary needed): a killed recorder's
+    file has no footer and may end mid-record; everything before the cut is still there."""
+    with open(path, "rb") as fh:
+        records = StreamReader(fh, record_size_limit=64 << 20).records
+        while True:
+            try:
+                yield next(records)
+            except StopIteration:
+                return
+            except Exception:  # noqa: BLE001 - the file ends mid-record
+                return
+
+
+def read_metadata(path: Path) -> dict[str, dict[str, str]]:
+    """Every metadata record by name (a later record of the same name wins)."""
+    return {rec.name: dict(rec.metadata) for rec in _records(path) if isinstance(rec, Metadata)}
+
+
+def read_messages(path: Path) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, kind, log_time_ns, payload) in file order; a truncated tail ends the iteration."""
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, int]] = {}
+    for rec in _records(path):
+        if isinstance(rec, Schema):
+            schemas[rec.id] = rec.name.removeprefix("dfcoa.")
+        elif isinstance(rec, Channel):
+            channels[rec.id] = (rec.topic, rec.schema_id)
+        elif isinstance(rec, Message) and rec.channel_id in channels:
+            topic, schema_id = channels[rec.channel_id]
+            yield topic, schemas.get(schema_id, ""), rec.log_time, rec.data

@@ -1,0 +1,1 @@
+"""The virtual leader: its pure core (``core``) and its process shell (``process``)."""

@@ -1,0 +1,1 @@
+"""The router role: this host's Zenoh router (``process``)."""
