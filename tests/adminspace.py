@@ -52,14 +52,20 @@ def router_zid(session: zenoh.Session) -> str:
     return zids[0]
 
 
-def _router_entries(session: zenoh.Session, timeout_s: float) -> tuple[str, dict[str, object]]:
-    """Everything under ``@/<zid>/router/**`` as {reply key: decoded JSON}, non-JSON skipped.
-    One query; its ``@/<zid>/router`` reply proves the admin space answered at all, so an empty
-    listing is never confused with a disabled admin space."""
+def _router_entries(session: zenoh.Session, timeout_s: float,
+                    subtree: str = "**") -> tuple[str, dict[str, object]]:
+    """Everything under ``@/<zid>/router/<subtree>`` as {reply key: decoded JSON}, non-JSON
+    skipped, plus the ``@/<zid>/router`` reply itself, which proves the admin space answered at
+    all, so an empty listing is never confused with a disabled admin space. A query that times
+    out (seen once while a fleet's processes were starting) raises ``AdminSpaceError``: the
+    caller asks again."""
     rz = router_zid(session)
     prefix = f"@/{rz}/router"
     out: dict[str, object] = {}
-    for reply in session.get(f"{prefix}/**", timeout=timeout_s):
+    replies = list(session.get(f"{prefix}/{subtree}", timeout=timeout_s))
+    if subtree != "**":
+        replies += list(session.get(prefix, timeout=timeout_s))
+    for reply in replies:
         if reply.ok is None:
             raise AdminSpaceError(f"{prefix}/**: {reply.err.payload.to_string()}")
         sample = reply.ok
@@ -84,7 +90,7 @@ def entities(session: zenoh.Session, kind: str, timeout_s: float = 2.0) -> dict[
     (``ENTITY_KINDS``), as the router reports them."""
     if kind not in ENTITY_KINDS:
         raise ValueError(f"kind {kind!r}: one of {ENTITY_KINDS}")
-    prefix, entries = _router_entries(session, timeout_s)
+    prefix, entries = _router_entries(session, timeout_s, f"{kind}/**")
     head = f"{prefix}/{kind}/"
     by_zid: dict[str, set[str]] = {}
     for key, value in entries.items():

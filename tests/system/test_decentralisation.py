@@ -12,7 +12,7 @@ import subprocess
 import sys
 
 import pytest
-from adminspace import subscribers, token_owner, tokens
+from adminspace import AdminSpaceError, subscribers, token_owner, tokens
 from netutil import RouterProc, ctrl_c_when, free_port, slow_scenario1, wait_for
 
 from dfcoa_net.config import NetworkConfig
@@ -36,7 +36,15 @@ def test_each_agent_session_subscribes_to_exactly_its_two_topics(tmp_path):
         with FleetSession(NetworkConfig(connect=[router.endpoint], fleet=FLEET)) as probe:
             session = probe.session
             alive = {i: keys.alive(FLEET, "agent", i) for i in range(1, 5)}
-            assert wait_for(lambda: all(token_owner(session, k) for k in alive.values())
+
+            def asked(query):
+                try:
+                    return query()
+                except AdminSpaceError:  # a query that timed out: ask again
+                    return None
+
+            assert wait_for(lambda: asked(lambda: all(token_owner(session, k)
+                                                      for k in alive.values()))
                             or proc.poll() is not None, timeout_s=180)
             assert proc.poll() is None, proc.communicate(timeout=60)
             owners = {i: token_owner(session, k) for i, k in alive.items()}
