@@ -4,15 +4,17 @@ The public library call behind ``dfcoa-net up``, ``experiment`` and ``bench up``
 ``RunRequest`` (``dfcoa_net.ops.request.resolve_request``), get a ``FleetResult``. It runs in
 named phases (docs/design.md section 1), like a lifecycle node:
 
-1. configure: compile the kernels once, pick the router endpoint, set up the fault schedule;
-2. start the router (unless ``connect`` names one) and wait for it by protocol: the supervisor
-   opens its own session to it (role ``supervisor``) and waits for the router's token;
-3. start the roles (recorder, leader, standby, agents, world), each a child process with its
-   log in ``RUN_DIR/logs/<name>.log``, and wait until every one declared its liveliness token;
-4. run: apply the fault schedule on the world's clock, the restart policy to unexpected deaths,
+1. configure: pick the router endpoint and the fault schedule's link proxies, compile the
+   kernels once;
+2. wait for ready: start the router (unless ``connect`` names one) and join it with the
+   supervisor's own session once it accepts and shows its token; start the roles (recorder,
+   leader, standby, agents, world), each a child process with its log in
+   ``RUN_DIR/logs/<name>.log``; wait until every one has declared its liveliness token and,
+   where the world runs here, its first clock has arrived;
+3. run: apply the fault schedule on the world's clock, the restart policy to unexpected deaths,
    sample memory and CPU, until the world exits (the mission ended);
-5. drain: leader and agents leave by themselves, the recorder writes the run directory;
-6. shut down: every child still running is stopped by its own pid, the session closed.
+4. drain: leader and agents leave by themselves, the recorder writes the run directory;
+5. shut down: every child still running is stopped by its own pid, the session closed.
 
 No phase reads another process's log: readiness is liveliness tokens and the world's clock.
 """
@@ -147,7 +149,13 @@ class Supervisor:
             self.echo(f"compiled the numba kernels in {took:.1f} s (cached from now on)")
         return None
 
-    def connect(self) -> int | None:
+    def wait_for_ready(self) -> int | None:
+        for step in (self._connect, self._start_roles, self._wait_tokens):
+            if (rc := step()) is not None:
+                return rc
+        return None
+
+    def _connect(self) -> int | None:
         """Start the router (unless given one) and join the fleet once it accepts us."""
         router = None if self.req.connect else self.start("router")
         end = time.monotonic() + self.net.startup_timeout_s
@@ -173,7 +181,7 @@ class Supervisor:
             return 1
         return None
 
-    def start_roles(self) -> int | None:
+    def _start_roles(self) -> int | None:
         sel = self.req.selection
         for role in ("recorder", "leader"):
             if role in sel.roles:
@@ -187,14 +195,16 @@ class Supervisor:
             f"{p.name} (pid {p.popen.pid})" for p in self.group.procs))
         return None
 
-    def wait_ready(self) -> int | None:
-        """Every process started here has declared its token (the world then starts)."""
+    def _wait_tokens(self) -> int | None:
+        """Every process started here has declared its token, and the world (if here) ticks."""
         names = [p.name for p in self.group.current() if p.name != "router"]
-        if not self._wait(lambda: all(self.watch.has(*token_of(n)) for n in names)):
+        if not self._wait(lambda: all(self.watch.has(*token_of(n)) for n in names) and (
+                self.world is None or self.watch.newest_tick() >= 0
+                or self.world.popen.poll() is not None)):
             if not self.failed:
                 missing = [n for n in names if not self.watch.has(*token_of(n))]
                 self.echo(f"error: not ready after {self.net.startup_timeout_s:.0f} s: "
-                          + ", ".join(missing))
+                          + (", ".join(missing) or "no clock from the world"))
             return 1
         return None
 
@@ -262,7 +272,7 @@ def run_fleet(req: RunRequest, echo: Callable[[str], None] = print) -> FleetResu
     sup = Supervisor(req, echo)
     rc: int | None = None
     try:
-        for phase in (sup.configure, sup.connect, sup.start_roles, sup.wait_ready, sup.run):
+        for phase in (sup.configure, sup.wait_for_ready, sup.run):
             rc = phase()
             if rc is not None:
                 break
