@@ -13,6 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+from wire_examples import EXAMPLES, LIM
 
 from dfcoa_net import state
 from dfcoa_net.net import messages as M
@@ -31,7 +32,6 @@ from dfcoa_net.state import (
 )
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-LIM = M.Limits(max_agents=8, max_beams=512, max_waypoints=200, max_neighbours=16)
 
 fin = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
 nonneg = st.floats(0, 1e6, allow_nan=False, allow_infinity=False)
@@ -107,21 +107,7 @@ def same(a, b) -> bool:
 
 def example(kind: str):
     """One valid message of each kind (fixed values)."""
-    return {
-        "clock": Clock(7, 0.7),
-        "vl_state": VLState(7, 0.7, np.array([1.0, 2.0, 0.5]), np.array([0.3, 0.1]), False, 0.2),
-        "vl_plan": Plan(np.array([[0.0, 0.0], [1.0, 2.0]]), 42, 2.24, 0.01),
-        "sensors": SensorFrame(2, 7, 0.7, -math.pi, math.pi / 180,
-                               np.array([1.0, np.inf, np.nan, 0.0], np.float32),
-                               np.array([1.0, 2.0, 0.5]), np.array([3.0, 4.0])),
-        "cmd": Command(2, 7, 3, 0.4, -0.2, 0.001),
-        "status": AgentStatus(2, 7, np.array([1.0, 2.0, 0.5]), np.diag([0.1, 0.2, 0.3]), 0.1,
-                              -0.1, "avoid", 500, np.array([[3.0, 4.0]]), 0.25, 0.002),
-        "truth": TruthFrame(7, 0.8, np.zeros((3, 3)), np.zeros((3, 2)),
-                            np.array([True, True, False]), [(0, "map"), (2, "robot")],
-                            np.array([0.4, np.nan, 1.2]), 1),
-        "event": Event("supervisor", "kill", "agent2", "start", 7, 0.7, 1.7e9, "SIGKILL"),
-    }[kind]
+    return EXAMPLES[kind]
 
 
 def raw(kind: str) -> dict:

@@ -4,15 +4,13 @@ they were removed, and the msgpack limits with the old hand-sized ``unpack_limit
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
+from wire_examples import EXAMPLES, LIM
 
 from dfcoa_net.net import messages as M
 from dfcoa_net.state import (
     AgentStatus,
-    Clock,
     Command,
     Event,
     Plan,
@@ -21,22 +19,9 @@ from dfcoa_net.state import (
     VLState,
 )
 
-LIM = M.Limits(max_agents=8, max_beams=512, max_waypoints=200, max_neighbours=16)
-STATUS = AgentStatus(2, 7, np.array([1.0, 2.0, 0.5]), np.diag([0.1, 0.2, 0.3]), 0.1, -0.1,
-                     "avoid", 500, np.array([[3.0, 4.0]]), 0.25, 0.002)
+STATUS = EXAMPLES["status"]
 CASES = {
-    "clock": Clock(7, 0.7),
-    "vl_state": VLState(7, 0.7, np.array([1.0, 2.0, 0.5]), np.array([0.3, 0.1]), False, 0.2),
-    "vl_plan": Plan(np.array([[0.0, 0.0], [1.0, 2.0]]), 42, 2.24, 0.01),
-    "sensors": SensorFrame(2, 7, 0.7, -math.pi, math.pi / 180,
-                           np.array([1.0, np.inf, np.nan, 0.0], np.float32),
-                           np.array([1.0, 2.0, 0.5]), np.array([3.0, 4.0])),
-    "cmd": Command(2, 7, 3, 0.4, -0.2, 0.001),
-    "status": STATUS,
-    "truth": TruthFrame(7, 0.8, np.zeros((3, 3)), np.zeros((3, 2)),
-                        np.array([True, True, False]), [(0, "map"), (2, "robot")],
-                        np.array([0.4, np.nan, 1.2]), 1),
-    "event": Event("supervisor", "kill", "agent2", "start", 7, 0.7, 1.7e9, "SIGKILL"),
+    **EXAMPLES,
     # what callers also send: defaults, lists, numpy scalars, text to cut, invalid values
     "truth_latency_none": TruthFrame(1, 0.1, np.zeros((4, 3)), np.zeros((4, 2)),
                                      np.ones(4, bool), []),
