@@ -13,6 +13,7 @@ run, so an interrupted sweep keeps what it finished.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from pathlib import Path
@@ -21,6 +22,7 @@ from dfcoa_net.config import ExperimentConfig, LogConfig
 from dfcoa_net.loader import load_scenario, resolve_scenario
 from dfcoa_net.maps import grid_from_config
 from dfcoa_net.ops.faults import parse_fault, with_faults
+from dfcoa_net.rundir.files import write_atomic
 from dfcoa_net.rundir.report import fmt_value
 
 COLUMNS = ("condition", "seed", "rc", "goal_reached", "collisions", "fce_rms_m", "fse_rms_m",
@@ -75,12 +77,11 @@ def summarise(rows: list[dict]) -> list[dict]:
 
 
 def write_tables(exp: ExperimentConfig, rows: list[dict], out: Path) -> None:
-    tmp = out / "results.csv.tmp"
-    with open(tmp, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
-    tmp.replace(out / "results.csv")
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=COLUMNS)
+    w.writeheader()
+    w.writerows(rows)
+    write_atomic(out / "results.csv", buf.getvalue())
     summary = summarise(rows)
     keys = [k for k in ("runs", "failed", "goal_all", *COLUMNS[4:-1])]
     lines = [f"# Experiment {exp.name}", "", exp.description.strip(), "",
@@ -91,7 +92,7 @@ def write_tables(exp: ExperimentConfig, rows: list[dict], out: Path) -> None:
              "|---|" + "---:|" * len(keys)]
     for s in summary:
         lines.append(f"| {s['condition']} | " + " | ".join(fmt_value(s[k]) for k in keys) + " |")
-    (out / "results.md").write_text("\n".join(lines) + "\n")
+    write_atomic(out / "results.md", "\n".join(lines) + "\n")
 
 
 def plot(rows: list[dict], out: Path) -> None:

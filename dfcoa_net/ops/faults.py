@@ -136,10 +136,6 @@ class FaultTimeline:
             self._next += 1
         return out
 
-    @property
-    def pending(self) -> int:
-        return len(self._actions) - self._next
-
     @staticmethod
     def link_targets(faults: list[FaultConfig]) -> list[str]:
         """Processes whose link needs a proxy (delay, partition, reset), in first-use order."""

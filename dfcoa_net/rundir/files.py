@@ -10,6 +10,7 @@ temporary file beside it, then a rename (atomic against a kill).
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from datetime import UTC, datetime
@@ -60,10 +61,9 @@ def save_recording(rec: Recording, path: Path) -> None:
             "collisions": [list(c) for c in rec.collisions],
             "interrupted": rec.interrupted, "events": list(rec.events)}
     arrays = {k: getattr(rec, k) for k in Recording.ARRAYS}
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
-    np.savez_compressed(tmp, meta=np.array(json.dumps(meta)), **arrays)
-    os.replace(tmp, path)
+    buf = io.BytesIO()
+    np.savez_compressed(buf, meta=np.array(json.dumps(meta)), **arrays)
+    write_atomic(path, buf.getvalue())
 
 
 def load_recording(path: Path) -> Recording:

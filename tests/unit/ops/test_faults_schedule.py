@@ -60,7 +60,7 @@ def test_timeline_orders_actions_and_hands_each_out_once():
     # at 25 s the delay ends before the freeze's end: ends first, then by schedule order
     assert [(a.phase, a.fault.kind) for a in tl.due(100.0)] == [("end", "freeze"),
                                                                 ("end", "delay")]
-    assert tl.pending == 0  # a kill has no end
+    assert tl.due(1e9) == []  # a kill has no end
     assert FaultTimeline.link_targets(faults) == ["agent1"]
 
 
