@@ -7,6 +7,12 @@ freshness rule, ``dfcoa_net.net.gate.Freshness``): a frame no newer than the las
 VL state no newer than the newest held, is refused (``add_*`` return None), so a replayed old
 message can neither be answered nor disturb the filter. A newer frame replaces an unanswered
 older one: answering stale ticks helps no one.
+
+Each stream also bounds the other: a VL state more than ``horizon`` ticks past the newest sensor
+frame (before any frame: past tick ``horizon``), or a frame more than ``horizon`` past the
+newest VL state, is implausible and refused without being adopted, so one far-future message
+cannot lock the genuine ones out. The sensor stream, the world's, starts the pair: a restarted
+agent's first frame is taken whatever its tick (below the mission's last, ``n_ticks``).
 """
 
 from __future__ import annotations
@@ -16,16 +22,19 @@ from dfcoa_net.state import SensorFrame, VLState
 
 
 class Pairing:
-    def __init__(self, lockstep: bool, keep_ticks: int = 64):
-        self.lockstep = lockstep
+    def __init__(self, lockstep: bool, horizon: int = 5, n_ticks: int = 2**62,
+                 keep_ticks: int = 64):
+        self.lockstep, self.horizon, self.n_ticks = lockstep, horizon, n_ticks
         self._fresh = Freshness()
+        self._newest_frame = -1
         self._vl: dict[int, VLState] = {}  # lockstep: VL states by tick, the last keep_ticks
         self._newest: VLState | None = None
         self._pending: SensorFrame | None = None
         self._keep = keep_ticks
 
     def add_vl(self, vl: VLState) -> list | None:
-        if not self._fresh.accept("vl", vl.tick):
+        horizon = min(self._newest_frame + self.horizon, self.n_ticks - 1 + self.horizon)
+        if not self._fresh.accept("vl", vl.tick, horizon=horizon):
             return None
         self._newest = vl
         if self.lockstep:
@@ -35,8 +44,11 @@ class Pairing:
         return self._ready()
 
     def add_sensors(self, frame: SensorFrame) -> list | None:
-        if not self._fresh.accept("sensors", frame.tick):
+        horizon = self.n_ticks - 1 if self._newest is None else min(
+            self._newest.tick + self.horizon, self.n_ticks - 1)
+        if not self._fresh.accept("sensors", frame.tick, horizon=horizon):
             return None
+        self._newest_frame = frame.tick
         self._pending = frame
         return self._ready()
 

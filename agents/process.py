@@ -44,7 +44,7 @@ class _Answerer:
         self.core = make_agent(setup, agent_id, field)
         self.saved, self.checkpoint = saved, checkpoint
         self.every = setup.scenario.timeouts.checkpoint_every_ticks
-        self.pairing = Pairing(lockstep)
+        self.pairing = Pairing(lockstep, sh.net.tick_horizon, setup.scenario.n_ticks)
         self.cmd_pub = sh.publisher(keys.cmd(sh.fleet, agent_id))
         self.status_pub = sh.publisher(keys.status(sh.fleet, agent_id), reliable_block=lockstep)
         # stop commands reuse the last tick with a newer seq (so the world takes them); every

@@ -18,6 +18,9 @@ PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Prob = Annotated[float, Field(ge=0, le=1)]
+# a disturbance of more than this is no disturbance of a ground robot any more
+Speed = Annotated[float, Field(ge=-10, le=10)]  # m/s
+TurnRate = Annotated[float, Field(ge=-10, le=10)]  # rad/s
 
 
 class Mode(StrEnum):
@@ -50,11 +53,19 @@ class MapConfig(Strict):
     rects: list[tuple[Finite, Finite, Finite, Finite]] = []  # x0, y0, x1, y1
     circles: list[tuple[Finite, Finite, PosFloat]] = []  # cx, cy, r
     polygons: list[list[tuple[Finite, Finite]]] = []
+    # a grid costs about 30 bytes a cell in every process (occupancy, distance fields, MCL's
+    # likelihood table): 16 M cells (400 x 400 m at 0.1 m) is about 0.5 GB per process
+    max_cells: Annotated[int, Field(ge=1, le=100_000_000)] = 16_000_000
 
     @model_validator(mode="after")
     def _needs_path(self) -> MapConfig:
         if self.source != "shapes" and not self.path:
             raise ValueError(f"source '{self.source}' needs 'path'")
+        cells = math.ceil(self.width_m / self.resolution_m) * math.ceil(
+            self.height_m / self.resolution_m)
+        if self.source == "shapes" and cells > self.max_cells:
+            raise ValueError(f"{self.width_m:g} x {self.height_m:g} m at {self.resolution_m:g} m "
+                             f"is {cells:.3g} cells, over max_cells = {self.max_cells}")
         return self
 
 
@@ -98,8 +109,8 @@ class DisturbanceConfig(Strict):
     agent: Annotated[int, Field(ge=1)]
     t_start_s: NonNegFloat = 0.0
     t_end_s: PosFloat = 18.0
-    v_mps: Finite = 0.0
-    w_radps: Finite = 0.0
+    v_mps: Speed = 0.0
+    w_radps: TurnRate = 0.0
     kind: Literal["constant", "sine", "decaying_sine"] = "constant"
     period_s: PosFloat = 6.0
     decay_s: PosFloat = 5.0  # decaying_sine: amplitude * exp(-(t - t_start_s) / decay_s)
@@ -302,10 +313,10 @@ class FaultConfig(Strict):
     at_s: NonNegFloat
     duration_s: NonNegFloat | None = None
     until_s: NonNegFloat | None = None
-    delay_ms: NonNegFloat = 0.0
-    jitter_ms: NonNegFloat = 0.0
-    v_mps: Finite = 0.3
-    w_radps: Finite = 0.0
+    delay_ms: Annotated[float, Field(ge=0, le=60_000)] = 0.0
+    jitter_ms: Annotated[float, Field(ge=0, le=60_000)] = 0.0
+    v_mps: Speed = 0.3
+    w_radps: TurnRate = 0.0
 
     @model_validator(mode="after")
     def _window(self) -> FaultConfig:
@@ -339,6 +350,12 @@ class SupervisorConfig(Strict):
     restart: Literal["never", "on-failure"] = "never"
     restart_backoff_s: PosFloat = 1.0
     restart_max: Annotated[int, Field(ge=0, le=100)] = 3
+    # what one process of the fleet needs (measured by ``bench up``: about 200 MB RSS each), so
+    # that a fleet too large for this machine is refused before it starts (``up --force``)
+    memory_per_process_mb: PosFloat = 220.0
+    # kept free on the run directory's filesystem for finishing a recording cut short by a full
+    # disk (the MCAP footer, metrics.json, report.md)
+    disk_reserve_mb: PosFloat = 4.0
 
 
 class MetricsConfig(Strict):
@@ -370,9 +387,18 @@ class NetworkConfig(Strict):
     startup_timeout_s: PosFloat = 60.0  # the world waits this long for every token
     lockstep_deadline_s: PosFloat = 5.0  # lockstep: an answer later than this is a miss
     plan_every_ticks: Annotated[int, Field(ge=1)] = 50  # the leader re-sends its plan
+    # a message more than this many ticks past the newest tick its receiver knows of (its
+    # clock, or the other stream it pairs with) is implausible: dropped, never adopted
+    tick_horizon: Annotated[int, Field(ge=1, le=1000)] = 5
+    # after the world's last word, the recorder waits this long for every tick up to it
+    drain_grace_s: PosFloat = 10.0
     # the mission ends when the world declares it done; a world that vanished without doing so
     # (killed, or this host cut off) ends it for the others after this long
     world_gone_s: PosFloat = 15.0
+    # a process ``up`` started watches the supervisor's token (``supervisor``: its id) and
+    # stops when it has been gone this long (the parent-death signal is the fast path)
+    supervisor: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")] | None = None
+    supervisor_gone_s: PosFloat = 10.0
 
 
 class LogConfig(Strict):
@@ -392,9 +418,10 @@ class Scenario(Strict):
     name: str
     description: str = ""
     notes: str = ""
-    dt_s: PosFloat = 0.1
-    duration_s: PosFloat = 90.0  # a cap: the run ends settle_s after the VL reaches the goal
-    settle_s: NonNegFloat = 3.0
+    dt_s: Annotated[float, Field(ge=0.001, le=1.0)] = 0.1
+    # a cap: the run ends settle_s after the VL reaches the goal; at most a week
+    duration_s: Annotated[float, Field(gt=0, le=604_800)] = 90.0
+    settle_s: Annotated[float, Field(ge=0, le=3600)] = 3.0
     seed: Annotated[int, Field(ge=0)] = 1
     start: tuple[Finite, Finite]
     start_heading_rad: Finite | None = None  # None: along the first leg of the plan

@@ -12,7 +12,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -24,7 +24,7 @@ from dfcoa_net.localization import LikelihoodField
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.planning import WorldPlan
 from dfcoa_net.recording import Recording
-from dfcoa_net.state import MODES, AgentStatus, TruthFrame, VLState
+from dfcoa_net.state import MODES, AgentStatus, MissionEnd, TruthFrame, VLState
 from dfcoa_net.world.sim import WorldSim
 
 
@@ -122,4 +122,6 @@ def run_simulation(
     finally:
         if main:
             signal.signal(signal.SIGINT, previous)
+    # the engine is its own world: its last word, as the world process publishes it
+    rec.end = asdict(MissionEnd(rec.ticks - 1, stop_rule.reason, len(rec.collisions), 0))
     return rec.finish(MODES)

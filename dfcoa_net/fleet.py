@@ -113,16 +113,21 @@ def warm_kernels() -> float:
 
 class StopRule:
     """The mission ends ``settle_s`` after the VL first reports the goal, or at the duration cap
-    (``n_ticks``): the one rule the engine and the world shell both apply."""
+    (``n_ticks``): the one rule the engine and the world shell both apply. ``reason`` says
+    which ("goal", "duration"; "stopped" until then, e.g. for a run cut short)."""
 
     def __init__(self, scenario: Scenario):
         self.n_ticks = scenario.n_ticks
         self._settle_ticks = int(round(scenario.settle_s / scenario.dt_s))
         self.goal_tick: int | None = None
+        self.reason = "stopped"
 
     def done_after(self, k: int, vl: VLState | None) -> bool:
         """Whether tick ``k`` (with the VL state it used) was the last one."""
         if vl is not None and vl.goal_reached and self.goal_tick is None:
             self.goal_tick = k
-        return (self.goal_tick is not None and k - self.goal_tick >= self._settle_ticks) or (
-            k + 1 >= self.n_ticks)
+        if self.goal_tick is not None and k - self.goal_tick >= self._settle_ticks:
+            self.reason = "goal"
+        elif k + 1 >= self.n_ticks:
+            self.reason = "duration"
+        return self.reason != "stopped"

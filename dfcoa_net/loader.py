@@ -34,11 +34,14 @@ def resolve_scenario(name_or_path: str | Path) -> Path:
                       f"(bundled: {', '.join(found) or 'none'})")
 
 
-def format_validation_error(source: str, err: ValidationError) -> str:
+def format_validation_error(source: str, err: ValidationError, top: str = "(top level)") -> str:
+    """One line per problem: ``SOURCE: FIELD: REASON`` (``top`` names a whole-model error);
+    pydantic's "Value error, " prefix is dropped: the reason is the message itself."""
     lines = []
     for e in err.errors():
-        loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
-        lines.append(f"{source}: {loc}: {e['msg']}")
+        loc = ".".join(str(x) for x in e["loc"]) or top
+        msg = str(e["msg"]).removeprefix("Value error, ")
+        lines.append(f"{source}: {loc}: {msg}")
     return "\n".join(lines)
 
 
@@ -52,8 +55,12 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
         raw = tomllib.loads(p.read_text())
     except FileNotFoundError as exc:
         raise ConfigError(f"{p}: file not found") from exc
+    except IsADirectoryError as exc:
+        raise ConfigError(f"{p}: is a directory, not a scenario file") from exc
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not a text file (not UTF-8 at byte {exc.start})") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML ({exc})") from exc
     raw.setdefault("name", p.stem)
@@ -82,6 +89,10 @@ def load_experiment(path: str | Path) -> ExperimentConfig:
         data = tomllib.loads(p.read_text())
     except FileNotFoundError as exc:
         raise ConfigError(f"{p}: file not found") from exc
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not a text file (not UTF-8 at byte {exc.start})") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML ({exc})") from exc
     try:

@@ -14,6 +14,7 @@ for the planning benchmarks (``.scen`` cells are in that orientation) and
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -124,8 +125,9 @@ class OccupancyGrid:
 
     # ------------------------------------------------------------------ loaders
     @classmethod
-    def from_movingai(cls, path: str | Path, cell_m: float = 1.0) -> OccupancyGrid:
-        raw = load_movingai_blocked(path)
+    def from_movingai(cls, path: str | Path, cell_m: float = 1.0,
+                      max_cells: int = 16_000_000) -> OccupancyGrid:
+        raw = load_movingai_blocked(path, max_cells)
         return cls(raw[::-1].copy(), cell_m, (0.0, 0.0), source=str(path))
 
     @classmethod
@@ -174,13 +176,15 @@ def _points_in_polygon(X: np.ndarray, Y: np.ndarray, poly: np.ndarray) -> np.nda
     return inside
 
 
-def load_movingai_blocked(path: str | Path) -> np.ndarray:
+def load_movingai_blocked(path: str | Path, max_cells: int = 16_000_000) -> np.ndarray:
     """Raw MovingAI grid, file orientation: ``blocked[y, x]`` with row 0 the file's top line."""
     p = Path(path)
     try:
         lines = p.read_text().splitlines()
     except OSError as exc:
         raise MapError(f"{p}: cannot read ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise MapError(f"{p}: not a MovingAI text map (not UTF-8)") from exc
     header: dict[str, str] = {}
     i = 0
     while i < len(lines) and lines[i].strip() != "map":
@@ -192,6 +196,9 @@ def load_movingai_blocked(path: str | Path) -> np.ndarray:
         h, w = int(header["height"]), int(header["width"])
     except (KeyError, ValueError) as exc:
         raise MapError(f"{p}: MovingAI header needs 'height' and 'width'") from exc
+    if not (0 < h * w <= max_cells and h > 0):
+        raise MapError(f"{p}: {w} x {h} cells: must be positive and at most {max_cells} "
+                       "(map.max_cells)")
     grid = lines[i + 1 : i + 1 + h]
     if len(grid) != h or any(len(r) < w for r in grid):
         raise MapError(f"{p}: expected {h} rows of {w} characters after 'map'")
@@ -215,33 +222,33 @@ def load_movingai_scen(path: str | Path) -> list[dict]:
     return rows
 
 
-def _read_pgm(path: Path) -> np.ndarray:
-    data = path.read_bytes()
-    tokens: list[bytes] = []
-    pos = 0
-    while len(tokens) < 4:  # magic, width, height, maxval; '#' comments allowed between
-        while pos < len(data) and data[pos : pos + 1].isspace():
-            pos += 1
-        if data[pos : pos + 1] == b"#":
-            pos = data.index(b"\n", pos) + 1
-            continue
-        start = pos
-        while pos < len(data) and not data[pos : pos + 1].isspace():
-            pos += 1
-        tokens.append(data[start:pos])
-    pos += 1  # the single whitespace byte after maxval
-    magic, w, h, maxval = tokens[0], int(tokens[1]), int(tokens[2]), int(tokens[3])
-    if magic == b"P5":
-        dtype = np.uint8 if maxval < 256 else ">u2"
-        img = np.frombuffer(data, dtype=dtype, count=w * h, offset=pos).reshape(h, w)
-    elif magic == b"P2":
-        img = np.array(data[pos:].split()[: w * h], dtype=int).reshape(h, w)
-    else:
-        raise MapError(f"{path}: not a PGM (magic {magic!r})")
-    return img.astype(float) / maxval * 255.0
+def read_image(path: Path, max_cells: int) -> np.ndarray:
+    """A map image (PGM, PNG or any format Pillow reads) as grey levels 0..255 (float), rows
+    top first; ``MapError`` for anything that is not a readable image or exceeds ``max_cells``
+    pixels (checked on the header, before the pixels are decoded)."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as im:
+            w, h = im.size
+            if w * h > max_cells:
+                raise MapError(f"{path}: {w} x {h} pixels is over the limit of {max_cells} "
+                               "cells (map.max_cells)")
+            if w * h == 0:
+                raise MapError(f"{path}: an image with no pixels")
+            mode = im.mode
+            arr = np.asarray(im.convert("I") if mode.startswith("I;16") else im.convert("L"))
+    except UnidentifiedImageError as exc:
+        raise MapError(f"{path}: not an image Pillow can read") from exc
+    except FileNotFoundError as exc:
+        raise MapError(f"{path}: cannot read image (file not found)") from exc
+    except (OSError, ValueError, SyntaxError) as exc:  # truncated or corrupt pixel data
+        raise MapError(f"{path}: cannot read image ({exc})") from exc
+    scale = 255.0 / 65535.0 if mode.startswith("I;16") else 1.0
+    return arr.astype(float) * scale
 
 
-def load_ros_map(path: str | Path) -> OccupancyGrid:
+def load_ros_map(path: str | Path, max_cells: int = 16_000_000) -> OccupancyGrid:
     """ROS map_server YAML + image. Unknown cells (between the thresholds) count as blocked.
 
     The origin's yaw must be 0 (map_server's maps are axis-aligned; a rotated origin is refused
@@ -252,23 +259,27 @@ def load_ros_map(path: str | Path) -> OccupancyGrid:
     p = Path(path)
     try:
         meta = yaml.safe_load(p.read_text())
-    except (OSError, yaml.YAMLError) as exc:
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise MapError(f"{p}: cannot read map YAML ({exc})") from exc
+    if not isinstance(meta, dict):
+        raise MapError(f"{p}: not a map_server YAML (a mapping of image, resolution, origin)")
     for key in ("image", "resolution", "origin"):
         if key not in meta:
             raise MapError(f"{p}: field '{key}' is missing")
     origin = list(meta["origin"]) + [0.0] * 3
     if abs(float(origin[2])) > 1e-9:
         raise MapError(f"{p}: field 'origin': a yaw of {origin[2]} is not supported (only 0)")
-    img_path = (p.parent / meta["image"]).resolve()
     try:
-        img = _read_pgm(img_path)
-    except OSError as exc:
-        raise MapError(f"{img_path}: cannot read image ({exc.strerror})") from exc
+        res = float(meta["resolution"])
+        ox, oy = float(origin[0]), float(origin[1])
+    except (TypeError, ValueError) as exc:
+        raise MapError(f"{p}: fields 'resolution' and 'origin' must be numbers") from exc
+    if not (math.isfinite(res) and res > 0 and math.isfinite(ox) and math.isfinite(oy)):
+        raise MapError(f"{p}: field 'resolution' must be > 0 and 'origin' finite")
+    img = read_image((p.parent / str(meta["image"])).resolve(), max_cells)
     occ = img / 255.0 if int(meta.get("negate", 0)) else (255.0 - img) / 255.0
     free = occ < float(meta.get("free_thresh", 0.196))
-    return OccupancyGrid(~free[::-1].copy(), float(meta["resolution"]),
-                         (float(meta["origin"][0]), float(meta["origin"][1])), source=str(p))
+    return OccupancyGrid(~free[::-1].copy(), res, (ox, oy), source=str(p))
 
 
 def grid_from_config(cfg, base_dir: str | Path = ".") -> OccupancyGrid:
@@ -281,5 +292,5 @@ def grid_from_config(cfg, base_dir: str | Path = ".") -> OccupancyGrid:
     if not path.is_absolute():
         path = base / path
     if cfg.source == "ros":
-        return load_ros_map(path)
-    return OccupancyGrid.from_movingai(path, cfg.cell_m)
+        return load_ros_map(path, cfg.max_cells)
+    return OccupancyGrid.from_movingai(path, cfg.cell_m, cfg.max_cells)

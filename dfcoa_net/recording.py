@@ -49,6 +49,10 @@ class Recording:
     interrupted: bool = False  # the run was stopped (Ctrl-C) before its end
     # faults started and ended, processes seen going down and up: ``state.Event`` fields
     events: list = field(default_factory=list)
+    ticks_held: list = field(default_factory=list)  # the world tick of every row
+    missing_ticks: list = field(default_factory=list)  # ticks the recorder does not hold
+    end: dict | None = None  # the world's ``MissionEnd`` (fields), None: never received
+    truth_digest: str = ""  # BLAKE2b-128 of the truth frames held, as ``MissionEnd`` has it
 
     @classmethod
     def empty(cls, scenario, offsets, plan: WorldPlan, run_mode: str):
@@ -63,7 +67,8 @@ class Recording:
 
     def append(self, t_s: float, poses, twists, alive, vl: VLState,
                statuses: dict[int, AgentStatus], cmds, collisions, latency_ms=None,
-               deadline_misses: int = 0) -> None:
+               deadline_misses: int = 0, tick: int | None = None) -> None:
+        """One row; ``tick``: the world's tick (default: the row's index)."""
         n = self.n_agents
         nan3 = np.full(3, np.nan)
         self.t_s.append(t_s)
@@ -85,8 +90,9 @@ class Recording:
                                else np.array(latency_ms, dtype=float))
         self.deadline_misses.append(int(deadline_misses))
         self.compute_ms.append(np.array([s.compute_s * 1e3 if s else np.nan for s in sts]))
-        tick = len(self.t_s) - 1
-        self.collisions.extend((tick, int(i), str(kind)) for i, kind in collisions)
+        row = len(self.t_s) - 1
+        self.ticks_held.append(row if tick is None else int(tick))
+        self.collisions.extend((row, int(i), str(kind)) for i, kind in collisions)
 
     def finish(self, mode_names: tuple[str, ...]) -> Recording:
         self.mode_names = tuple(mode_names)

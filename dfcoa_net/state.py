@@ -190,5 +190,24 @@ class Event:
     text: str = wire(Text(200), default="")
 
 
+END_REASONS = ("goal", "duration", "stopped")
+
+
+@message("end")
+@dataclass(frozen=True)
+class MissionEnd:
+    """The world's last word (``world/end``, before its ``done`` token): its final tick, why it
+    stopped, and its own counters, against which the recorder's view is checked (the verdict,
+    docs/design.md section 9). ``truth_digest``: BLAKE2b-128 (hex) of every truth payload it
+    published, in order ("" where nothing was published, as in ``simulate``)."""
+
+    last_tick: int = wire(Int(-1))  # -1: stopped before tick 0
+    reason: str = wire(OneOf(END_REASONS))  # goal + settle_s, the duration cap, or a stop
+    collisions: int = wire(Int())  # collision events over the run (robot, tick) pairs
+    deadline_misses: int = wire(Int())
+    truth_digest: str = wire(Text(32), default="")
+
+
 # every wire message, in the order of ``messages.KINDS``
-MESSAGE_TYPES = (Clock, VLState, Plan, SensorFrame, Command, AgentStatus, TruthFrame, Event)
+MESSAGE_TYPES = (Clock, VLState, Plan, SensorFrame, Command, AgentStatus, TruthFrame, Event,
+                 MissionEnd)

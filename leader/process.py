@@ -34,11 +34,21 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
     lockstep = mode == Mode.lockstep
     setup = fleet_setup(scenario, grid)
     ticks: queue.Queue = queue.Queue()
+    newest = [-1]  # the newest plausible clock tick
     with ProcessShell("leader", "standby" if standby else "primary", net,
                       messages.Limits.of(scenario)) as sh:
         state_pub = sh.publisher(keys.vl_state(sh.fleet), reliable_block=lockstep)
         plan_pub = sh.publisher(keys.vl_plan(sh.fleet))
-        sh.subscribe("clock", keys.clock(sh.fleet), lambda _k, clock: ticks.put(clock))
+        def on_clock(_key: str, clock) -> None:
+            # a clock past the mission, or further ahead of the last one than the world can
+            # move, is forged: adopting it would run the VL ahead and stall it there
+            horizon = scenario.n_ticks - 1 if newest[0] < 0 else min(
+                newest[0] + net.tick_horizon, scenario.n_ticks - 1)
+            if sh.fresh("clock", "world", clock.tick, horizon=horizon):
+                newest[0] = clock.tick
+                ticks.put(clock)
+
+        sh.subscribe("clock", keys.clock(sh.fleet), on_clock)
         sh.leave_with_world()
         vl, next_tick = VirtualLeader(scenario, setup.plan), 0
         if standby:

@@ -1,16 +1,30 @@
 """``dfcoa-net record``: collects what the fleet publishes and writes the run directory.
 
 Open, subscribe to every topic of the fleet, decode strictly by key (bad messages are dropped
-and counted), write every valid message as received into ``run.mcap`` (flushed as it goes) and
-keep per tick, in the ``Collector``, the world's truth, VL(k), each agent's command and status.
-When the world declares the mission done (or on SIGINT/SIGTERM) it assembles the same
-``Recording`` the in-process engine builds and writes ``arrays.npz``, ``metrics.json``,
-``report.md`` and ``plots/`` (docs/design.md section 9); ``dfcoa-net report`` can rebuild
-everything from ``run.mcap`` alone.
+and counted), write every valid message as received into the run's MCAP file and keep per tick,
+in the ``Collector``, the world's truth, VL(k), each agent's command and status. Phases
+(docs/design.md section 9):
+
+- record, until the world declares the mission done (or SIGINT/SIGTERM);
+- drain: after the world's last word (``MissionEnd``) it waits, up to
+  ``NetworkConfig.drain_grace_s``, until it holds every tick up to the last one; what is still
+  missing then is counted and reported, never silent;
+- finish: the session closes first (no message can arrive into a closed file), then the MCAP
+  file gets its summary and footer, and ``arrays.npz``, ``metrics.json``, ``report.md`` and
+  ``plots/`` are written.
+
+A full disk is a clear, fast stop: a reserve file keeps room for finishing; when free space runs
+below it (watched every second) or a write fails, the recorder stops writing, frees the
+reserve, finishes the MCAP and the metrics from what it holds, says "disk full at <path>" and
+exits with ``EXIT_DISK_FULL`` (the supervisor then stops the mission). Started with ``--resume``
+(after a restart) it writes the next segment, ``run.N.mcap``, records the gap as an event, and
+builds the run's figures from every segment.
 """
 
 from __future__ import annotations
 
+import errno
+import shutil
 import threading
 import time
 from pathlib import Path
@@ -22,22 +36,73 @@ from dfcoa_net.net import keys, messages
 from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.net.validate import DecodeError
 from dfcoa_net.recording import Recording
-from dfcoa_net.rundir.collector import Collector, kind_of
+from dfcoa_net.rundir.collector import Collector, kind_of, mcap_segments, recording_from_mcap
 from dfcoa_net.rundir.files import save_recording
 from dfcoa_net.rundir.mcap_log import McapLog
 from dfcoa_net.rundir.outputs import write_outputs
+from dfcoa_net.state import Event
+
+EXIT_DISK_FULL = 5
+_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+class _Sink:
+    """The MCAP file and the disk it is on: writes until the disk is full, then stops."""
+
+    def __init__(self, run_dir: Path, segment: Path, reserve_mb: float):
+        self.lock = threading.Lock()
+        self.run_dir, self.closed, self.full = run_dir, False, False
+        self.reserve = run_dir / ".disk-reserve"
+        self.reserve_bytes = int(reserve_mb * 1e6)
+        with open(self.reserve, "wb") as fh:  # room to finish the files when the disk fills
+            fh.write(b"\0" * self.reserve_bytes)
+        self.log = McapLog(segment)
+
+    def write(self, key: str, kind: str, payload: bytes) -> None:
+        with self.lock:
+            if self.closed or self.full:
+                return
+            try:
+                self.log.write(key, kind, payload, time.time_ns())
+            except OSError as exc:
+                if exc.errno not in _FULL:
+                    raise
+                self.full = True
+
+    def low_on_space(self) -> bool:
+        """Free space below the reserve: stop before a write fails."""
+        try:
+            if shutil.disk_usage(self.run_dir).free < self.reserve_bytes // 2:
+                with self.lock:
+                    self.full = True
+        except OSError:
+            pass
+        return self.full
+
+    def close(self, metadata: dict) -> None:
+        with self.lock:
+            self.closed = True
+            if self.full:
+                self.reserve.unlink(missing_ok=True)
+            try:
+                self.log.metadata("dfcoa.recorder", metadata)
+            finally:
+                self.log.close()
+        self.reserve.unlink(missing_ok=True)
 
 
 def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, run_dir: Path,
-                 mode: Mode = Mode.lockstep, plots: bool = True) -> int:
+                 mode: Mode = Mode.lockstep, plots: bool = True, resume: bool = False) -> int:
     setup = fleet_setup(scenario, grid)
-    col = Collector(setup.n_agents)
+    col = Collector(setup.n_agents, scenario.n_ticks, net.tick_horizon)
     run_dir.mkdir(parents=True, exist_ok=True)
-    log = McapLog(run_dir / "run.mcap")
-    log.metadata("dfcoa.run", {"mode": mode.value, "scenario": scenario.name,
-                               "agents": setup.n_agents, "seed": scenario.seed})
-    log_lock = threading.Lock()
+    earlier = mcap_segments(run_dir) if resume else []
+    segment = run_dir / (f"run.{len(earlier)}.mcap" if earlier else "run.mcap")
+    sink = _Sink(run_dir, segment, scenario.supervisor.disk_reserve_mb)
+    sink.log.metadata("dfcoa.run", {"mode": mode.value, "scenario": scenario.name,
+                                    "agents": setup.n_agents, "seed": scenario.seed})
     with ProcessShell("recorder", 0, net, messages.Limits.of(scenario)) as sh:
+        gap = [bool(earlier)]  # a restarted recorder records where its record resumes
 
         def on_any(key: str, payload: bytes) -> None:
             kind = kind_of(key, sh.fleet)
@@ -48,26 +113,58 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
             except DecodeError as exc:
                 sh.drops.note(exc)
                 return
-            with log_lock:  # every valid message of every topic, as received
-                log.write(key, kind, payload, time.time_ns())
-            if kind in Collector.KINDS and not col.add(kind, msg):
-                sh.drop(kind, "stale", "repeated tick")
+            if kind not in Collector.KINDS:
+                sink.write(key, kind, payload)
+                return
+            refused = col.add(kind, msg)
+            if refused is not None:
+                sh.drop(kind, refused, f"tick {getattr(msg, 'tick', '?')}")
+                return
+            sink.write(key, kind, payload)  # every valid, plausible message, as received
+            if kind == "truth" and gap[0]:
+                gap[0] = False
+                event = Event("recorder", "gap", "recorder", "restart", msg.tick,
+                              msg.tick * scenario.dt_s, time.time(), "recorder restarted")
+                col.add("event", event)
+                sink.write(keys.events(sh.fleet), "event", messages.encode(event))
 
-        try:
-            sh.subscribe_raw(keys.everything(sh.fleet), on_any)
-            sh.leave_with_world()  # the world finished (or died): the mission is over
-            sh.ready()
-            while sh.running(0.2):
-                pass
-        finally:
-            sh.fs.close()  # no message may arrive while the file closes
-            with log_lock:
-                log.metadata("dfcoa.recorder", {"invalid_messages": sh.drops.total})
-                log.close()
-    rec = col.recording(Recording.empty(scenario, setup.offsets, setup.plan, mode.value))
+        sh.subscribe_raw(keys.everything(sh.fleet), on_any)
+        sh.leave_with_world()  # the world finished (or died): the mission is over
+        sh.ready()
+        next_check = 0.0
+        while sh.running(0.2):
+            if time.monotonic() >= next_check:
+                next_check = time.monotonic() + 1.0
+                if sink.low_on_space():
+                    break
+        if sh.world_ended.is_set() and not sink.full:
+            end = time.monotonic() + net.drain_grace_s
+            while not col.complete() and time.monotonic() < end and not sink.full:
+                time.sleep(0.05)
+        sh.fs.close()  # no message may arrive while the file closes
+        sink.close({"invalid_messages": sh.drops.total})
+    if sink.full:
+        sh.log.error("disk full at %s: the recording stopped; the figures cover what was "
+                     "recorded", run_dir)
+    if earlier:
+        rec, invalid = recording_from_mcap(mcap_segments(run_dir), scenario, grid)
+    else:
+        rec = col.recording(Recording.empty(scenario, setup.offsets, setup.plan, mode.value))
+        invalid = sh.drops.total
+    if rec.missing_ticks:
+        sh.log.warning("%d ticks missing from the record (first %d)", len(rec.missing_ticks),
+                       rec.missing_ticks[0])
     if rec.ticks == 0:
         sh.log.error("nothing was recorded")
-        return 4
-    save_recording(rec, run_dir / "arrays.npz")
-    write_outputs(rec, grid, scenario, run_dir, plots=plots, invalid_messages=sh.drops.total)
-    return 0
+        return EXIT_DISK_FULL if sink.full else 4
+    # the figures first: on a full disk they are what the reserve's room is for
+    write_outputs(rec, grid, scenario, run_dir, plots=plots and not sink.full,
+                  invalid_messages=invalid)
+    try:
+        save_recording(rec, run_dir / "arrays.npz")
+    except OSError as exc:
+        if exc.errno not in _FULL:
+            raise
+        sh.log.error("disk full at %s: arrays.npz not written (run.mcap has it all)", run_dir)
+    return EXIT_DISK_FULL if sink.full else 0
+

@@ -20,6 +20,7 @@ the agent is served again. Each change is published as a presence ``Event``.
 
 from __future__ import annotations
 
+import hashlib
 import threading
 import time
 
@@ -30,30 +31,34 @@ from dfcoa_net.fleet import StopRule, fleet_setup, make_world
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys, messages
 from dfcoa_net.net.scaffold import ProcessShell
-from dfcoa_net.state import Clock, Event, TruthFrame
+from dfcoa_net.state import Clock, Event, MissionEnd, TruthFrame
 from dfcoa_net.world.commands import CommandHold
 
 
 class _Inbox:
     """What the world is waiting for, filled from Zenoh's threads under ``cond``."""
 
-    def __init__(self, sh: ProcessShell, lockstep: bool):
-        self.sh, self.lockstep = sh, lockstep
+    def __init__(self, sh: ProcessShell, lockstep: bool, traffic_s: float):
+        self.sh, self.lockstep, self.traffic_s = sh, lockstep, traffic_s
         self.cond = threading.Condition()
         self.vl: dict[int, object] = {}
+        self.vl_at = 0.0  # perf_counter of the newest VL state
         self.cmds: dict[int, object] = {}  # agent id -> newest Command
         self.cmd_arrival: dict[int, float] = {}  # agent id -> perf_counter at arrival
         self.alive: set[tuple[str, str]] = set()
+        self.up_at: dict[tuple[str, str], float] = {}  # perf_counter the token came up
         self.tick = 0  # the tick being run: commands for later ticks cannot be genuine
         self.changes: list[tuple[str, str, bool, float]] = []  # presence changes to announce
 
     def on_vl(self, _key: str, vl) -> None:
         with self.cond:
-            # the first VL(k) wins; lockstep takes none for a tick already run
+            # the first VL(k) wins; lockstep takes none for a tick already run, and none from
+            # further ahead than the leader can be (it runs one tick ahead of the clock)
             if (self.lockstep and vl.tick < self.tick) or not self.sh.fresh(
-                    "vl_state", "vl", vl.tick):
+                    "vl_state", "vl", vl.tick, horizon=self.tick + self.sh.net.tick_horizon):
                 return
             self.vl[vl.tick] = vl
+            self.vl_at = time.perf_counter()
             for t in [t for t in self.vl if t < vl.tick - 64]:
                 del self.vl[t]
             self.cond.notify_all()
@@ -63,7 +68,9 @@ class _Inbox:
             self.sh.drop("cmd", "agent", "id does not match the key")
             return
         with self.cond:
-            if not self.sh.fresh("cmd", cmd.agent_id, cmd.tick, cmd.seq, horizon=self.tick):
+            # an agent's seq counts its commands: one a tick, and a stop command between
+            if not self.sh.fresh("cmd", cmd.agent_id, cmd.tick, cmd.seq, horizon=self.tick,
+                                 seq_slack=2):
                 return
             self.cmds[cmd.agent_id] = cmd
             self.cmd_arrival[cmd.agent_id] = time.perf_counter()
@@ -74,7 +81,28 @@ class _Inbox:
             if role != "world" and up != ((role, ident) in self.alive):
                 self.changes.append((role, ident, up, time.time()))
             (self.alive.add if up else self.alive.discard)((role, ident))
+            if up:
+                self.up_at[(role, ident)] = time.perf_counter()
             self.cond.notify_all()
+
+    def start_clock(self) -> None:
+        """Tick 0: every token's grace for its first traffic starts now."""
+        with self.cond:
+            now = time.perf_counter()
+            self.up_at = {who: now for who in self.up_at}
+            self.vl_at = now
+
+    def present(self, agent_id: int, now: float) -> bool:
+        """Token up and traffic (a command) within ``traffic_s``, or the token newer than
+        that: a token alone (stale, or forged) is not an agent that answers (call locked)."""
+        who = ("agent", str(agent_id))
+        if who not in self.alive:
+            return False
+        last = max(self.cmd_arrival.get(agent_id, -1e18), self.up_at.get(who, -1e18))
+        return now - last <= self.traffic_s
+
+    def leader_present(self, now: float) -> bool:
+        return ("leader", "primary") in self.alive and now - self.vl_at <= self.traffic_s
 
     def wait(self, pred, timeout_s: float) -> bool:
         end = time.monotonic() + timeout_s
@@ -87,6 +115,7 @@ class _Inbox:
             return True
 
     def agents_up(self) -> set[int]:
+        """Agents whose token is up: they get sensors (a stalled one can come back)."""
         return {int(i) for r, i in self.alive if r == "agent" and i.isdigit()}
 
 
@@ -95,11 +124,14 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
     lockstep = mode == Mode.lockstep
     world = make_world(fleet_setup(scenario, grid))
     n = scenario.formation.n_agents
+    # how long a token may go without traffic: lockstep's answer deadline, realtime's braking
+    traffic_s = net.lockstep_deadline_s if lockstep else scenario.timeouts.cmd_timeout_s
     with ProcessShell("world", 0, net, messages.Limits.of(scenario)) as sh:
-        box = _Inbox(sh, lockstep)
+        box = _Inbox(sh, lockstep, traffic_s)
         pubs = {"clock": sh.publisher(keys.clock(sh.fleet)),
                 "truth": sh.publisher(keys.truth(sh.fleet)),
                 "event": sh.publisher(keys.events(sh.fleet)),
+                "end": sh.publisher(keys.mission_end(sh.fleet)),
                 "sensors": [sh.publisher(keys.sensors(sh.fleet, i + 1), reliable_block=lockstep)
                             for i in range(n)]}
         sh.subscribe("vl_state", keys.vl_state(sh.fleet), box.on_vl)
@@ -114,7 +146,10 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
             return 3
         with box.cond:
             box.changes.clear()  # the start-up arrivals are not news
-        _run(scenario, world, box, pubs, net.lockstep_deadline_s, speed)
+        end = _run(scenario, world, box, pubs, net.lockstep_deadline_s, speed)
+        pubs["end"].put(messages.encode(end))  # the last word, then the done token
+        sh.log.info("end: tick %d (%s), %d collisions, %d deadline misses", end.last_tick,
+                    end.reason, end.collisions, end.deadline_misses)
         sh.declare_done()
         time.sleep(min(0.5, net.lease_s))  # let the done token reach everyone before closing
     return 0
@@ -131,15 +166,18 @@ def _announce(box: _Inbox, event_pub, k: int, dt: float) -> None:
 
 
 def _run(scenario: Scenario, world, box: _Inbox, pubs: dict, cmd_deadline_s: float,
-         speed: float) -> None:
+         speed: float) -> MissionEnd:
     dt, n, lockstep = scenario.dt_s, scenario.formation.n_agents, box.lockstep
     stop_rule = StopRule(scenario)
+    digest = hashlib.blake2b(digest_size=16)  # of every truth payload, for the recorder's check
+    collisions = misses_total = 0
     hold = CommandHold(n, dt, scenario.timeouts.cmd_timeout_s,
                        scenario.controller.max_decel_mps2)
     applied: dict[int, tuple[int, int]] = {}  # agent id -> (tick, seq) of the last command taken
+    box.start_clock()
     t_start = time.perf_counter()
     box.sh.log.info("ticking")
-    k = -1
+    last = -1  # the last tick run to the end
     for k in range(scenario.n_ticks):
         if not lockstep:  # realtime: tick k starts at k * dt / speed of wall time
             delay = t_start + k * dt / speed - time.perf_counter()
@@ -150,17 +188,25 @@ def _run(scenario: Scenario, world, box: _Inbox, pubs: dict, cmd_deadline_s: flo
         with box.cond:
             box.tick = k
             up = box.agents_up()
+            now = time.perf_counter()
+            waited = {i for i in up if box.present(i, now)}  # a token with traffic
+            leader = box.leader_present(now)
         _announce(box, pubs["event"], k, dt)
         pubs["clock"].put(messages.encode(Clock(k, k * dt)))
         # sensing overlaps the leader's step: agents pair sensors(k) with VL(k) themselves,
         # and the world needs VL(k) only for its goal flag, so the results are the same
         frames = [f for f in world.sense() if f.agent_id in up]
-        sent_at = time.perf_counter()
+        sent_at: dict[int, float] = {}
         for f in frames:
+            # stamped before its own put: an answer cannot come before its question (one
+            # clock, this process's, so the round trip is valid across hosts)
+            sent_at[f.agent_id] = time.perf_counter()
             pubs["sensors"][f.agent_id - 1].put(messages.encode(f))
-        live_ids = {f.agent_id for f in frames}
-        if lockstep and not box.wait(lambda k=k: k in box.vl, cmd_deadline_s):
-            box.sh.log.warning("no VL state for tick %d", k)
+        live_ids = {f.agent_id for f in frames} & waited
+        if lockstep and not box.wait(lambda k=k: k in box.vl,
+                                     cmd_deadline_s if leader else 0.0):
+            if leader:
+                box.sh.log.warning("no VL state for tick %d", k)
         with box.cond:
             vl = box.vl.get(k) if lockstep else (box.vl[max(box.vl)] if box.vl else None)
         # every live agent has until the deadline to answer tick k: in lockstep a generous
@@ -177,21 +223,26 @@ def _run(scenario: Scenario, world, box: _Inbox, pubs: dict, cmd_deadline_s: flo
             for i in live_ids:
                 c = box.cmds.get(i)
                 if c is not None and c.tick == k:
-                    # one clock (this process's), so the round trip is valid across hosts
-                    latency_ms[i - 1] = (box.cmd_arrival[i] - sent_at) * 1e3
+                    latency_ms[i - 1] = (box.cmd_arrival[i] - sent_at[i]) * 1e3
                 else:
                     misses += 1  # no answer to tick k in time: the last command is held
                 if c is not None and (not lockstep or c.tick == k) and (
                         applied.get(i) != (c.tick, c.seq)):
                     hold.received(i - 1, c.v_mps, c.w_radps)
                     applied[i] = (c.tick, c.seq)
-            alive = np.array([("agent", str(i + 1)) in box.alive for i in range(n)])
+            alive = np.array([i + 1 in waited for i in range(n)])
         poses_before = world.poses.copy()
         truth = world.step(hold.twists())
-        pubs["truth"].put(messages.encode(TruthFrame(k, k * dt, poses_before, truth.twists, alive,
-                                                     truth.collisions, latency_ms, misses)))
+        payload = messages.encode(TruthFrame(k, k * dt, poses_before, truth.twists, alive,
+                                             truth.collisions, latency_ms, misses))
+        digest.update(payload)
+        pubs["truth"].put(payload)
+        collisions += len(truth.collisions)
+        misses_total += misses
+        last = k
         if stop_rule.done_after(k, vl):
             break
     wall = time.perf_counter() - t_start
-    box.sh.log.info("finished: %d ticks in %.3f s = %.2fx real time", k + 1, wall,
-                    (k + 1) * dt / max(wall, 1e-9))
+    box.sh.log.info("finished: %d ticks in %.3f s = %.2fx real time", last + 1, wall,
+                    (last + 1) * dt / max(wall, 1e-9))
+    return MissionEnd(last, stop_rule.reason, collisions, misses_total, digest.hexdigest())

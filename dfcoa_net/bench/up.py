@@ -35,7 +35,9 @@ def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mo
         req = resolve_request(sc, grid, run_dir, mode=mode, speed=speed,
                               fleet=f"bench{int(time.time()) % 100000}")
         res = run_fleet(req, echo=lambda _m: None)
-        if res.rc != 0 or res.first_tick_at_s is None:
+        # the mission is cut to sim_s on purpose: the time cap is the one expected failure
+        capped = res.verdict is not None and set(res.verdict["codes"]) <= {"duration"}
+        if (res.rc != 0 and not capped) or res.first_tick_at_s is None:
             raise RuntimeError(f"up failed ({res.rc}); logs in {run_dir}")
         metrics = json.loads((run_dir / "metrics.json").read_text())
         rss = {p.name: p.max_rss_kb / 1024 for p in res.procs.procs}

@@ -6,13 +6,36 @@ One module per group of commands (``runs``: in this process; ``ops``: a networke
 
 from __future__ import annotations
 
+import ctypes
+import os
+import signal
 import sys
 
 from dfcoa_net.cli import bench, ops, roles, runs  # noqa: F401 - registers the commands
 from dfcoa_net.cli.app import app, err_console
 
+PARENT_ENV = "DFCOA_PARENT_PID"  # set by the supervisor for every process it starts
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent() -> None:
+    """A process the supervisor started gets SIGTERM when the supervisor dies, even by
+    SIGKILL (Linux's parent-death signal), and closes cleanly on it; where the parent is
+    already gone, it stops at once. Set here, in the child, not in a ``preexec_fn``: the
+    supervisor runs Zenoh threads, and forking with threads must not run Python code."""
+    parent = os.environ.get(PARENT_ENV)
+    if not parent or not sys.platform.startswith("linux"):
+        return
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):
+        return  # no prctl: the watchdog on the supervisor's token still applies
+    if str(os.getppid()) != parent:  # it died before the signal was armed
+        sys.exit(143)
+
 
 def main() -> None:
+    die_with_parent()
     try:
         app()
     except KeyboardInterrupt:

@@ -117,4 +117,4 @@ ScenarioOpt = Annotated[str, typer.Option(help="Bundled scenario name or TOML fi
 AgentsOpt = Annotated[int | None, typer.Option(min=1, max=256, help="Number of UGVs.")]
 SeedOpt = Annotated[int | None, typer.Option(min=0, help="Seed (default: the file's).")]
 ModeOpt = Annotated[Mode, typer.Option(help="lockstep (deterministic) or realtime.")]
-SpeedOpt = Annotated[float, typer.Option(min=0.01, help="Realtime speed-up.")]
+SpeedOpt = Annotated[float, typer.Option(min=0.01, max=1000, help="Realtime speed-up.")]

@@ -53,6 +53,8 @@ def up(
         "disturb:agent1[=V,W]@0s-18s. +D is a duration, -T an end time.")] = None,
     standby: Annotated[bool, typer.Option(
         help="Also run a hot-standby leader that takes over when the primary dies.")] = False,
+    force: Annotated[bool, typer.Option(
+        help="Start even where this machine's memory looks too small for the fleet.")] = False,
 ) -> None:
     """Start router, world, recorder, leader and N agents as separate OS processes, run the
     mission (with its fault schedule), stop them all cleanly and print the Table 5 report."""
@@ -75,7 +77,8 @@ def up(
     run_dir = out or default_run_dir(sc.name)
     try:
         req = resolve_request(sc, grid, run_dir, mode=mode, speed=speed, fleet=fleet,
-                              connect=connect, only=only, standby=standby, log=log_config(ctx))
+                              connect=connect, only=only, standby=standby, log=log_config(ctx),
+                              force=force)
     except (StartPoseError, PlanningError, ValueError) as exc:
         raise fail(str(exc)) from exc
     res = run_fleet(req, echo=lambda m: console.print(m, highlight=False, markup=False))

@@ -93,6 +93,8 @@ def simulate(
         err_console.print(f"interrupted at t = {metrics['ticks'] * sc.dt_s:.1f} s; the figures "
                           "cover the part that ran")
         raise typer.Exit(130)
+    if not metrics["verdict"]["ok"]:  # the mission did not complete as planned: say so
+        raise typer.Exit(1)
 
 
 @app.command()

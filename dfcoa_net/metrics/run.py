@@ -13,6 +13,7 @@ from dfcoa_net.config import Scenario
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.metrics.core import RunArrays, compute_metrics, latency_stats, metric_series
 from dfcoa_net.metrics.faults import fault_table
+from dfcoa_net.metrics.verdict import verdict
 from dfcoa_net.recording import Recording
 
 
@@ -62,6 +63,9 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
     # wall-clock figures stay out of metrics.json (same seed => same bytes); see timing.json
     m["planner"] = {"method": scenario.leader.planner.method,
                     **{k: v for k, v in rec.plan_stats.items() if k != "seconds"}}
+    m["ticks_missing"] = len(rec.missing_ticks)
+    if window is None:
+        m["verdict"] = verdict(rec, m)
     if window is None and any(e["source"] == "supervisor" for e in rec.events):
         # wall-clock delays (detection, takeover) make a faulted run's metrics.json vary
         m["faults"] = fault_table(rec, run, scenario, grid, series, collisions_per_tick(rec))

@@ -29,20 +29,28 @@ class Freshness:
 
     def __init__(self) -> None:
         self._last: dict[Hashable, tuple[int, int]] = {}
-        self.rejected: Counter[str] = Counter()  # by reason: old, duplicate, future
+        self.rejected: Counter[str] = Counter()  # by reason: old, duplicate, future, seq
 
     def accept(self, source: Hashable, tick: int, seq: int = -1, *,
-               horizon: int | None = None) -> bool:
-        return self.check(source, tick, seq, horizon=horizon) is None
+               horizon: int | None = None, seq_slack: int | None = None) -> bool:
+        return self.check(source, tick, seq, horizon=horizon, seq_slack=seq_slack) is None
 
     def check(self, source: Hashable, tick: int, seq: int = -1, *,
-              horizon: int | None = None) -> str | None:
-        """None when accepted (and remembered), else the reason: future, duplicate or old."""
+              horizon: int | None = None, seq_slack: int | None = None) -> str | None:
+        """None when accepted (and remembered), else the reason: future, duplicate, old or seq.
+
+        ``seq_slack``: a publisher whose ``seq`` counts its messages, at most one a tick plus
+        ``seq_slack`` (an agent's commands: one per answered tick, and a stop between two),
+        cannot jump further ahead than that; a bigger jump is a forgery ("seq")."""
         key = (tick, seq)
+        last = self._last.get(source)
         if horizon is not None and tick > horizon:
             reason = "future"
-        elif source in self._last and key <= self._last[source]:
-            reason = "duplicate" if key == self._last[source] else "old"
+        elif last is not None and key <= last:
+            reason = "duplicate" if key == last else "old"
+        elif seq_slack is not None and seq > (
+                tick + 1 if last is None else last[1] + max(tick - last[0], 0)) + seq_slack:
+            reason = "seq"
         else:
             self._last[source] = key
             return None

@@ -42,6 +42,11 @@ def truth(fleet: str) -> str:
     return f"{_base(fleet)}/world/truth"
 
 
+def mission_end(fleet: str) -> str:
+    """The world's last word: its final tick and counters (``state.MissionEnd``)."""
+    return f"{_base(fleet)}/world/end"
+
+
 def vl_state(fleet: str) -> str:
     return f"{_base(fleet)}/vl/state"
 

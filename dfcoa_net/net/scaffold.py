@@ -12,8 +12,9 @@ A shell reads as *open, subscribe, step, publish*::
 
 ``ProcessShell`` owns, for one process: its Zenoh session (``FleetSession``), the message
 ``Limits``, the ``DropCounter``, the SIGINT/SIGTERM stop event, the tick-freshness gate (the
-one ``Freshness``), its liveliness token, the watch on the world's end, and on exit the drop
-summary line and a close with a timeout. Handlers get decoded messages only: a payload that
+one ``Freshness``), its liveliness token, the watch on the world's end (and, for a process
+``up`` started, on its supervisor), and on exit the drop summary line and a close with a
+timeout. Handlers get decoded messages only: a payload that
 does not decode, or that the freshness gate refuses, is counted and dropped, never raised.
 """
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 import logging
 import signal
 import threading
+import time
 from collections.abc import Callable, Hashable
 
 from dfcoa_net.config import NetworkConfig
@@ -53,6 +55,7 @@ class ProcessShell:
         self.drops = DropCounter(log=self.log.warning)
         self._fresh = Freshness()
         self.stop = threading.Event()
+        self.world_ended = threading.Event()  # set with ``stop`` when the world ended it
         self.fs: FleetSession | None = None
 
     # ------------------------------------------------------------------ lifecycle
@@ -61,6 +64,8 @@ class ProcessShell:
         if self._signals:
             self.stop = stop_on_signals()
         self.fs = FleetSession(self.net, self._mode)
+        if self.net.supervisor is not None:
+            self._leave_with_supervisor(self.net.supervisor)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -108,10 +113,11 @@ class ProcessShell:
         self.drops.note(DecodeError(topic, reason, detail))
 
     def fresh(self, topic: str, source: Hashable, tick: int, seq: int = -1, *,
-              horizon: int | None = None) -> bool:
+              horizon: int | None = None, seq_slack: int | None = None) -> bool:
         """The freshness gate: True when ``(tick, seq)`` is newer than the last accepted from
-        ``source`` (and not past ``horizon``); else the message is counted as dropped."""
-        reason = self._fresh.check(source, tick, seq, horizon=horizon)
+        ``source`` (not past ``horizon``, no implausible ``seq`` jump); else the message is
+        counted as dropped."""
+        reason = self._fresh.check(source, tick, seq, horizon=horizon, seq_slack=seq_slack)
         if reason is not None:
             self.drop(topic, reason, f"tick {tick}")
         return reason is None
@@ -130,6 +136,7 @@ class ProcessShell:
 
         def on_alive(_role: str, ident: str, up: bool) -> None:
             if ident == "done" and up:
+                self.world_ended.set()
                 self.stop.set()
             elif ident == "0" and not up:
                 back.clear()
@@ -143,10 +150,30 @@ class ProcessShell:
                 if gone.wait(0.5) and not back.wait(self.net.world_gone_s):
                     if gone.is_set() and not self.stop.is_set():
                         self.log.warning("the world has gone and did not come back")
+                        self.world_ended.set()
                         self.stop.set()
 
         threading.Thread(target=watchdog, name="world-watchdog", daemon=True).start()
         self.watch_alive(on_alive, role="world")
+
+    def _leave_with_supervisor(self, ident: str) -> None:
+        """Stop when the supervisor that started this process has been gone for
+        ``supervisor_gone_s`` (it was killed and its children outlived it)."""
+        gone_at: list[float | None] = [None]
+
+        def on_alive(_role: str, who: str, up: bool) -> None:
+            if who == ident:
+                gone_at[0] = None if up else time.monotonic()
+
+        def watchdog() -> None:
+            while not self.stop.wait(0.5):
+                t = gone_at[0]
+                if t is not None and time.monotonic() - t > self.net.supervisor_gone_s:
+                    self.log.warning("the supervisor %s has gone: stopping", ident)
+                    self.stop.set()
+
+        threading.Thread(target=watchdog, name="supervisor-watchdog", daemon=True).start()
+        self.watch_alive(on_alive, role="supervisor")
 
     def declare_done(self) -> None:
         """The world's last word: the mission is over (see ``leave_with_world``)."""

@@ -35,6 +35,11 @@ def zenoh_config(net: NetworkConfig, mode: str = "client") -> zenoh.Config:
     cfg.insert_json5("listen/endpoints", json.dumps(list(net.listen) if mode == "router" else []))
     cfg.insert_json5("transport/link/tx/lease", str(int(net.lease_s * 1000)))
     cfg.insert_json5("transport/link/tx/keep_alive", str(net.keep_alive))
+    # a lost router (restarted, or a link cut) is retried every 0.1 s, backing off to 0.5 s:
+    # measured, clients are back within about 50 ms of a restarted router listening (zenoh's
+    # default backs off to 4 s)
+    cfg.insert_json5("connect/retry", json.dumps(
+        {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}))
     if mode == "router":
         # a router must not try to reach peers it was not told about
         cfg.insert_json5("scouting/gossip/enabled", "false")

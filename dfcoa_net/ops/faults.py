@@ -28,10 +28,11 @@ from pydantic import ValidationError
 from dfcoa_net.config import DisturbanceConfig, FaultConfig, Scenario
 from dfcoa_net.loader import format_validation_error
 
+_NUM = r"(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)"  # 30, 30.5, .5: a plain decimal, nothing else
 _SPEC = re.compile(
     r"^(?P<kind>[a-z]+):(?P<target>[a-z]+[0-9]*)(?:=(?P<value>[^@]+))?"
-    r"@(?P<at>[0-9.]+)s?(?:(?P<op>[+-])(?P<end>[0-9.]+)s?)?$")
-_DELAY = re.compile(r"^(?P<mean>[0-9.]+)ms(?:~(?P<jitter>[0-9.]+)ms)?$")
+    rf"@(?P<at>{_NUM})s?(?:(?P<op>[+-])(?P<end>{_NUM})s?)?$")
+_DELAY = re.compile(rf"^(?P<mean>{_NUM})ms(?:~(?P<jitter>{_NUM})ms)?$")
 
 
 class FaultSpecError(ValueError):
@@ -70,7 +71,8 @@ def parse_fault(text: str) -> FaultConfig:
     try:
         return FaultConfig.model_validate(data)
     except ValidationError as exc:
-        raise FaultSpecError(format_validation_error(f"--fault {text!r}", exc)) from exc
+        raise FaultSpecError(format_validation_error(f"--fault {text!r}", exc,
+                                                     top="the fault")) from exc
 
 
 def format_fault(f: FaultConfig) -> str:

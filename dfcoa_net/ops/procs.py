@@ -90,8 +90,11 @@ class ProcessGroup:
             fh.flush()
         log_opts = ["--log-level", self.log.level, *(["--log-json"] if self.log.json_lines
                                                      else [])]
+        # the child arms Linux's parent-death signal against this pid (dfcoa_net.cli)
+        env = {**os.environ, "DFCOA_PARENT_PID": str(os.getpid())}
         popen = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", *log_opts, *args],
-                                 stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+                                 stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                 env=env)
         fh.close()  # the child holds its own descriptor
         if nice:
             try:  # off the control loop's critical path: let the loop's processes run first

@@ -10,6 +10,9 @@ the scenario's ``faults`` and ``supervisor``.
 
 from __future__ import annotations
 
+import math
+import os
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,6 +20,7 @@ from dfcoa_net.config import LogConfig, Mode, Scenario
 from dfcoa_net.fleet import fleet_setup
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys
+from dfcoa_net.ops.faults import FaultTimeline
 from dfcoa_net.rundir.files import scenario_toml, write_atomic
 
 ROLES = ("world", "leader", "recorder")
@@ -89,13 +93,77 @@ class RunRequest:
 def resolve_request(scenario: Scenario, grid: OccupancyGrid, run_dir: Path, *,
                     mode: Mode = Mode.lockstep, speed: float = 1.0, fleet: str = "default",
                     connect: str | None = None, only: str | None = None,
-                    standby: bool = False, log: LogConfig | None = None) -> RunRequest:
+                    standby: bool = False, log: LogConfig | None = None,
+                    force: bool = False) -> RunRequest:
     """Validate a run and create its run directory; raises ``StartPoseError``,
-    ``PlanningError`` or ``ValueError`` (with a one-line message) before touching the disk."""
+    ``PlanningError`` or ``ValueError`` (with a one-line message) before touching the disk.
+    ``force``: start a fleet even where this machine's memory looks too small for it."""
     fleet_setup(scenario, grid)  # refuse a bad start or an unreachable goal now
     keys.check_fleet(fleet)
     selection = Selection.parse(only, scenario.formation.n_agents)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_atomic(run_dir / "scenario.toml", scenario_toml(scenario))
+    if not (math.isfinite(speed) and 0.01 <= speed <= 1000):
+        raise ValueError(f"--speed {speed}: a realtime speed-up in [0.01, 1000]")
+    if connect is not None and FaultTimeline.link_targets(list(scenario.faults)) and (
+            not connect.startswith("tcp/")):
+        raise ValueError(f"--connect {connect}: link faults (delay, partition, reset) need a "
+                         "tcp/HOST:PORT router endpoint")
+    n_procs = len(selection.agent_ids) + len(selection.roles) + (1 if connect is None else 0) + (
+        1 if standby else 0)
+    need_mb = n_procs * scenario.supervisor.memory_per_process_mb
+    have_mb = available_memory_mb()
+    if not force and have_mb is not None and need_mb > have_mb:
+        raise ValueError(f"{n_procs} processes need about {need_mb / 1024:.1f} GB and this "
+                         f"machine has {have_mb / 1024:.1f} GB available (supervisor."
+                         "memory_per_process_mb); use fewer agents, or --force")
+    _check_run_dir(run_dir, disk_needed_mb(scenario))
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        write_atomic(run_dir / "scenario.toml", scenario_toml(scenario))
+    except OSError as exc:
+        raise ValueError(f"--out {run_dir}: {exc.strerror}") from exc
     return RunRequest(scenario, run_dir, mode, speed, fleet, connect,
                       selection if only else None, standby, log or LogConfig())
+
+
+def available_memory_mb() -> float | None:
+    """MemAvailable of /proc/meminfo (None where there is none: not Linux)."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) / 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def disk_needed_mb(scenario: Scenario) -> float:
+    """What a run of ``scenario`` writes, estimated: run.mcap holds per tick every agent's
+    sensors (4 bytes a beam plus about 1.1 kB of the other messages and MCAP records), and
+    about 0.5 kB for clock, VL and truth (scenario 1, 4 agents, 360 beams: 9.7 kB a tick
+    measured, 10.7 kB estimated); plus 10 MB for the arrays, plots and logs, and the reserve."""
+    sc = scenario
+    per_tick = sc.formation.n_agents * (4 * sc.lidar.num_beams + 1100) + 500
+    return sc.n_ticks * per_tick / 1e6 + 10.0 + sc.supervisor.disk_reserve_mb
+
+
+def _check_run_dir(run_dir: Path, need_mb: float) -> None:
+    """The run directory can be made, is a directory, is writable and has room (one-line
+    ``ValueError`` otherwise); nothing is created here."""
+    probe = run_dir
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe == run_dir and not run_dir.is_dir():
+        raise ValueError(f"--out {run_dir}: exists and is not a directory")
+    if probe != run_dir and not probe.is_dir():
+        raise ValueError(f"--out {run_dir}: {probe} is a file, not a directory")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {run_dir}: {probe} is not writable")
+    try:
+        free_mb = shutil.disk_usage(probe).free / 1e6
+    except OSError as exc:
+        raise ValueError(f"--out {run_dir}: cannot see its filesystem ({exc.strerror})") from exc
+    if free_mb < need_mb:
+        raise ValueError(f"--out {run_dir}: {free_mb:.1f} MB free at {probe}, the run needs "
+                         f"about {need_mb:.0f} MB")

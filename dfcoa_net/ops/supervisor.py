@@ -21,6 +21,10 @@ No phase reads another process's log: readiness is liveliness tokens and the wor
 
 from __future__ import annotations
 
+import json
+import os
+import re
+import socket
 import subprocess
 import threading
 import time
@@ -29,11 +33,13 @@ from dataclasses import dataclass
 
 from dfcoa_net.config import Mode, NetworkConfig
 from dfcoa_net.fleet import warm_kernels
+from dfcoa_net.metrics.verdict import verdict_line
 from dfcoa_net.net import keys
 from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.ops.fault_runner import FaultRunner
 from dfcoa_net.ops.procs import Proc, ProcessGroup, free_port
 from dfcoa_net.ops.request import RunRequest
+from dfcoa_net.recorder.process import EXIT_DISK_FULL
 
 # a role's liveliness token (role, id) per process name (a router's is outside the fleet)
 _TOKENS = {"recorder": ("recorder", "0"), "leader": ("leader", "primary"),
@@ -54,19 +60,21 @@ class FleetResult:
     first_tick_at_s: float | None = None  # Unix time clock(0) reached the supervisor
     last_tick_at_s: float | None = None
     last_tick: int = -1
+    verdict: dict | None = None  # the mission's verdict (metrics.json), where it was recorded
 
 
 class _Watch:
     """The supervisor's own view of the fleet: tokens seen, the newest clock tick."""
 
-    def __init__(self):
+    def __init__(self, n_ticks: int):
+        self.n_ticks = n_ticks
         self.lock = threading.Lock()
         self.alive: set[tuple[str, str]] = set()
         self.tick, self.first_at, self.last_at = -1, None, None
 
     def on_clock(self, _key: str, clock) -> None:
         with self.lock:
-            if clock.tick > self.tick:
+            if self.tick < clock.tick < self.n_ticks:  # a later tick than the mission has: forged
                 self.tick, self.last_at = clock.tick, time.time()
                 self.first_at = self.first_at or self.last_at
 
@@ -91,13 +99,15 @@ class Supervisor:
         self.sc = req.scenario
         self.policy = self.sc.supervisor
         self.group = ProcessGroup(req.run_dir, req.log)
-        self.watch = _Watch()
+        self.watch = _Watch(self.sc.n_ticks)
         self.shell: ProcessShell | None = None
         self.world: Proc | None = None
         self.endpoint = req.connect or f"tcp/127.0.0.1:{free_port()}"
         self.faults = FaultRunner(list(self.sc.faults), self.endpoint, self.sc.dt_s, self.group,
                                   lambda name: self.start(name, resume=True), echo, self.sc.seed)
         self.net = NetworkConfig(fleet=req.fleet, connect=[self.endpoint])
+        # this supervisor's token id: its children leave with it (unique across hosts)
+        self.ident = re.sub(r"[^A-Za-z0-9_-]", "-", f"{socket.gethostname()}-{os.getpid()}")[-64:]
         self.result = FleetResult(1, self.group, time.time())
         self.failed = False  # a process died and the policy could not bring it back
 
@@ -106,9 +116,11 @@ class Supervisor:
         if name == "router":
             return ["router", "--listen", self.endpoint]
         common = ["--connect", self.faults.endpoint_for(name), "--fleet", self.req.fleet,
-                  "--scenario", str(self.req.scenario_file), "--mode", self.req.mode.value]
+                  "--scenario", str(self.req.scenario_file), "--mode", self.req.mode.value,
+                  "--supervisor", self.ident]
         if name == "recorder":
-            return ["record", *common, "--out", str(self.req.run_dir)]
+            return ["record", *common, "--out", str(self.req.run_dir),
+                    *(["--resume"] if resume else [])]
         if name.startswith("leader"):
             return ["leader", *common, *(["--standby"] if resume or name != "leader" else [])]
         if name == "world":
@@ -128,6 +140,12 @@ class Supervisor:
         bad = self.group.failed()
         if bad is None:
             return None
+        if bad.name == "recorder" and bad.popen.returncode == EXIT_DISK_FULL:
+            self.echo(f"error: disk full at {self.req.run_dir}: the recording stopped; the "
+                      "figures cover what was recorded")
+            self.failed = True
+            return 1
+        # the world is the mission: it is never restarted, its death ends the run
         if bad is not self.world and self.policy.restart == "on-failure" and (
                 bad.restarts < self.policy.restart_max):
             backoff = self.policy.restart_backoff_s * 2 ** bad.restarts
@@ -161,7 +179,8 @@ class Supervisor:
         end = time.monotonic() + self.net.startup_timeout_s
         while self.shell is None:
             try:
-                shell = ProcessShell("supervisor", "0", self.net, signals=False).__enter__()
+                shell = ProcessShell("supervisor", self.ident, self.net,
+                                     signals=False).__enter__()
             except Exception:  # noqa: BLE001 - zenoh's ZError: nobody listens there yet
                 if time.monotonic() > end or (router and router.popen.poll() is not None):
                     self.echo(f"error: no router at {self.endpoint}"
@@ -240,6 +259,10 @@ class Supervisor:
                 recorder.popen.wait(timeout=120)
             except subprocess.TimeoutExpired:
                 self.group.stop(recorder)
+            if recorder.popen.returncode == EXIT_DISK_FULL:
+                self.echo(f"error: disk full at {self.req.run_dir}: the recording stopped; "
+                          "the figures cover what was recorded")
+                return 1
             if recorder.popen.returncode != 0:
                 self.echo(f"error: recorder exited with {recorder.popen.returncode}\n"
                           f"{recorder.tail()}")
@@ -248,7 +271,21 @@ class Supervisor:
         if bad is not None and bad.name != "router":
             self.echo(f"error: {bad.name} exited with {bad.popen.returncode}\n{bad.tail()}")
             return 1
-        return 0
+        return self._verdict()
+
+    def _verdict(self) -> int:
+        """The mission's verdict, from the recorder's metrics.json (none on a host without the
+        recorder: there the processes' exits are the result)."""
+        if self.group.find("recorder") is None:
+            return 0
+        try:
+            v = json.loads((self.req.run_dir / "metrics.json").read_text())["verdict"]
+        except (OSError, ValueError, KeyError):
+            self.echo("error: the recorder left no metrics.json")
+            return 1
+        self.result.verdict = v
+        self.echo(verdict_line(v))
+        return 0 if v["ok"] else 1
 
     def shut_down(self) -> None:
         self.faults.release()

@@ -1,15 +1,21 @@
 """From the fleet's messages to a ``Recording``: the per-tick store the recorder fills live and
-``dfcoa-net report`` refills from ``run.mcap`` (docs/design.md section 9).
+``dfcoa-net report`` refills from the run's MCAP files (docs/design.md section 9).
 
-``Collector`` keeps, per tick, the world's truth, VL(k), each agent's command and status, and
-the events; ``recording`` assembles the complete ticks into the same ``Recording`` the
-in-process engine builds. ``kind_of`` names the message kind of a key of the fleet.
+``Collector`` keeps, per tick, the world's truth, VL(k), each agent's command and status, the
+events and the world's last word (``MissionEnd``); ``recording`` assembles the complete ticks
+into the same ``Recording`` the in-process engine builds, with the ticks it misses and the
+digest of the truth frames it kept, so that the verdict can compare its view with the world's.
+A message whose tick lies beyond what the world's clock makes possible (more than
+``horizon_ticks`` past the newest clock tick, or past the mission's last tick) is refused, so
+one forged far-future frame cannot take the place of the world's own.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import threading
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -26,26 +32,41 @@ from dfcoa_net.state import MODES
 class Collector:
     """Per-tick store of decoded messages; ``recording()`` assembles the complete ticks."""
 
-    KINDS = ("truth", "vl_state", "cmd", "status", "event")
+    KINDS = ("clock", "truth", "vl_state", "cmd", "status", "event", "end")
 
-    def __init__(self, n_agents: int):
-        self.n = n_agents
+    def __init__(self, n_agents: int, n_ticks: int, horizon_ticks: int = 5):
+        self.n, self.n_ticks, self.horizon = n_agents, n_ticks, horizon_ticks
         self.lock = threading.Lock()
+        self.clock = -1  # the newest plausible clock tick
         self.truth: dict[int, object] = {}
         self.vl: dict[int, object] = {}
         self.cmds: dict[int, dict[int, object]] = {}
         self.status: dict[int, dict[int, object]] = {}
         self.events: list = []
+        self.end = None  # the world's MissionEnd
 
-    def add(self, kind: str, msg) -> bool:
-        """Store a message; the first one per (kind, tick, agent) wins, so a replayed old
-        message changes nothing. False when it was such a repeat."""
+    def add(self, kind: str, msg) -> str | None:
+        """Store a message; None when kept, else why not ("repeat": the first one per (kind,
+        tick, agent) wins, so a replayed old message changes nothing; "future": a tick the
+        clock does not allow yet)."""
         with self.lock:
             if kind == "event":
                 if msg in self.events:
-                    return False
+                    return "repeat"
                 self.events.append(msg)
-                return True
+                return None
+            if kind == "end":
+                if self.end is not None:
+                    return "repeat"
+                self.end = msg
+                return None
+            if kind == "clock":
+                if msg.tick >= self.n_ticks:
+                    return "future"
+                self.clock = max(self.clock, msg.tick)
+                return None
+            if msg.tick > min(self.clock + self.horizon, self.n_ticks - 1 + self.horizon):
+                return "future"
             if kind == "truth":
                 store, key = self.truth, msg.tick
             elif kind == "vl_state":
@@ -54,26 +75,39 @@ class Collector:
                 store = (self.cmds if kind == "cmd" else self.status).setdefault(msg.tick, {})
                 key = msg.agent_id
             if key in store:
-                return False
+                return "repeat"
             store[key] = msg
-            return True
+            return None
+
+    def complete(self) -> bool:
+        """The world's last word is here and every tick up to it is held."""
+        with self.lock:
+            return self.end is not None and all(
+                k in self.truth for k in range(self.end.last_tick + 1))
 
     def recording(self, rec: Recording) -> Recording:
         with self.lock:
             first_vl = min(self.vl, default=None)
             vl = None
+            digest = hashlib.blake2b(digest_size=16)
             for k in sorted(t for t in self.truth if first_vl is not None and t >= first_vl):
                 # a tick without VL(k) (the leader cut off, or taken over) holds the last one
                 vl = self.vl.get(k, vl)
                 tr = self.truth[k]
+                digest.update(messages.encode(tr))
                 cmds = np.zeros((self.n, 2))
                 for i, c in self.cmds.get(k, {}).items():
                     cmds[i - 1] = (c.v_mps, c.w_radps)
                 rec.append(k * rec.dt_s, tr.poses, tr.twists, tr.alive, vl,
                            self.status.get(k, {}), cmds, tr.collisions, tr.latency_ms,
-                           tr.deadline_misses)
+                           tr.deadline_misses, tick=k)
             rec.events = [dict(vars(e)) for e in sorted(self.events,
                                                         key=lambda e: (e.wall_s, e.tick))]
+            last = self.end.last_tick if self.end is not None else max(self.truth, default=-1)
+            held = set(rec.ticks_held)
+            rec.missing_ticks = [k for k in range(last + 1) if k not in held]
+            rec.end = asdict(self.end) if self.end is not None else None
+            rec.truth_digest = digest.hexdigest()
         return rec.finish(MODES)
 
 
@@ -82,7 +116,7 @@ def kind_of(key: str, fleet: str) -> str | None:
     """The message kind a key expression of this fleet carries (None: not one of ours)."""
     fixed = {keys.clock(fleet): "clock", keys.truth(fleet): "truth",
              keys.vl_state(fleet): "vl_state", keys.vl_plan(fleet): "vl_plan",
-             keys.events(fleet): "event"}
+             keys.events(fleet): "event", keys.mission_end(fleet): "end"}
     if key in fixed:
         return fixed[key]
     agent = keys.parse_agent_id(key, fleet)
@@ -94,21 +128,31 @@ def kind_of(key: str, fleet: str) -> str | None:
     return None
 
 
-def recording_from_mcap(path: Path, scenario: Scenario,
+def recording_from_mcap(paths: list[Path], scenario: Scenario,
                         grid: OccupancyGrid) -> tuple[Recording, int]:
-    """Rebuild the Recording from ``run.mcap`` alone; returns it and the invalid-message count
-    (the recorder's live count, stored in the file, plus anything undecodable now)."""
-    meta = read_metadata(path)
-    run_mode = meta.get("dfcoa.run", {}).get("mode", "lockstep")
+    """Rebuild the Recording from the run's MCAP files alone (``run.mcap`` and, after recorder
+    restarts, ``run.1.mcap``, ...); returns it and the invalid-message count (the recorders'
+    live counts, stored in the files, plus anything undecodable now)."""
     setup = fleet_setup(scenario, grid)
     limits = messages.Limits.of(scenario)
-    col, bad = Collector(setup.n_agents), 0
-    for _topic, kind, _t, payload in read_messages(path):
-        if kind in Collector.KINDS:
-            try:
-                col.add(kind, messages.decode(kind, payload, limits))
-            except messages.DecodeError:
-                bad += 1
+    col, bad, live, run_mode = Collector(setup.n_agents, scenario.n_ticks), 0, 0, "lockstep"
+    for path in paths:
+        meta = read_metadata(path)
+        run_mode = meta.get("dfcoa.run", {}).get("mode", run_mode)
+        live += int(meta.get("dfcoa.recorder", {}).get("invalid_messages", 0))
+        for _topic, kind, _t, payload in read_messages(path):
+            if kind in Collector.KINDS:
+                try:
+                    col.add(kind, messages.decode(kind, payload, limits))
+                except messages.DecodeError:
+                    bad += 1
     rec = Recording.empty(scenario, setup.offsets, setup.plan, run_mode)
-    live = int(meta.get("dfcoa.recorder", {}).get("invalid_messages", 0))
     return col.recording(rec), bad + live
+
+
+def mcap_segments(run_dir: Path) -> list[Path]:
+    """The run's MCAP files in the order they were written."""
+    extra = sorted(run_dir.glob("run.*.mcap"), key=lambda p: int(p.stem.split(".")[1])
+                   if p.stem.split(".")[1].isdigit() else 0)
+    first = run_dir / "run.mcap"
+    return ([first] if first.exists() else []) + extra

@@ -59,7 +59,10 @@ def save_recording(rec: Recording, path: Path) -> None:
             "seed": rec.seed, "run_mode": rec.run_mode, "dt_s": rec.dt_s,
             "plan_stats": rec.plan_stats, "mode_names": list(rec.mode_names),
             "collisions": [list(c) for c in rec.collisions],
-            "interrupted": rec.interrupted, "events": list(rec.events)}
+            "interrupted": rec.interrupted, "events": list(rec.events),
+            "ticks_held": [int(k) for k in rec.ticks_held],
+            "missing_ticks": [int(k) for k in rec.missing_ticks], "end": rec.end,
+            "truth_digest": rec.truth_digest}
     arrays = {k: getattr(rec, k) for k in Recording.ARRAYS}
     buf = io.BytesIO()
     np.savez_compressed(buf, meta=np.array(json.dumps(meta)), **arrays)
@@ -79,4 +82,8 @@ def load_recording(path: Path) -> Recording:
     rec.collisions = [tuple(c) for c in meta["collisions"]]
     rec.interrupted = bool(meta.get("interrupted", False))
     rec.events = list(meta.get("events", []))
+    rec.ticks_held = list(meta.get("ticks_held", range(rec.ticks)))
+    rec.missing_ticks = list(meta.get("missing_ticks", []))
+    rec.end = meta.get("end")
+    rec.truth_digest = str(meta.get("truth_digest", ""))
     return rec

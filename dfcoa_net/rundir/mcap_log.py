@@ -3,8 +3,9 @@
 Writing: one channel per Zenoh topic, message encoding ``msgpack``, one JSON-Schema schema per
 message kind describing the map's fields, derived from the message's declaration in
 ``dfcoa_net.state`` (so the file is decodable with any msgpack library, without this code).
-Records are written unchunked and the file is flushed every ``flush_every`` messages, so a
-killed recorder leaves a readable prefix.
+Records are written unchunked and reach the file whole, every ``flush_every`` messages, so a
+killed recorder leaves a readable prefix and a full disk leaves a file that can still be finished
+(``_Spool``).
 
 Reading: ``read_messages`` yields (topic, kind, log_time_ns, payload) in file order and stops
 quietly at a truncated tail.
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -84,9 +86,52 @@ def schema_json(kind: str) -> bytes:
                       sort_keys=True).encode()
 
 
+class _Spool:
+    """The stream the MCAP writer writes to: records gather in memory and reach the file only
+    whole, at ``flush``; a flush that fails (a full disk) is cut back to the last whole record,
+    so the file always ends on a record boundary and can be finished later."""
+
+    def __init__(self, path: Path):
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.buf = bytearray()
+        self.pos = 0  # bytes written through this stream: the writer's offsets
+        self.on_disk = 0  # of those, the ones safely in the file
+
+    def write(self, data) -> int:
+        self.buf += data
+        self.pos += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self.pos
+
+    def flush(self) -> None:
+        view = memoryview(self.buf)
+        done = 0
+        try:
+            while done < len(view):
+                done += os.write(self.fd, view[done:])
+        except OSError:
+            os.ftruncate(self.fd, self.on_disk)  # drop the torn tail
+            os.lseek(self.fd, self.on_disk, os.SEEK_SET)
+            raise
+        finally:
+            view.release()
+        self.on_disk += len(self.buf)
+        self.buf.clear()
+
+    def close(self) -> None:
+        os.close(self.fd)
+
+
 class McapLog:
+    """The writer of one MCAP file. ``write`` raises ``OSError`` when the disk is full; the
+    records up to the last successful flush stay whole, the rest wait in memory, and ``close``
+    still finishes the file once there is room (the recorder frees its disk reserve first)."""
+
     def __init__(self, path: Path, flush_every: int = 200):
-        self._fh = open(path, "wb")  # noqa: SIM115 - held open for the recorder's lifetime
+        self.path = Path(path)
+        self._fh = _Spool(self.path)
         self._w = Writer(self._fh, use_chunking=False, use_statistics=True)
         self._w.start(profile="", library="dfcoa-net")
         self._schemas: dict[str, int] = {}
@@ -113,10 +158,14 @@ class McapLog:
         self._fh.flush()
 
     def close(self) -> None:
+        """Finish the file: its summary and footer (readable by any MCAP reader)."""
         if not self._closed:
             self._closed = True
-            self._w.finish()
-            self._fh.close()
+            try:
+                self._w.finish()
+                self._fh.flush()
+            finally:
+                self._fh.close()
 
 
 def _records(path: Path) -> Iterator[object]:

@@ -71,7 +71,7 @@ def simulate_to_dir(scenario: Scenario, grid: OccupancyGrid, run_dir: Path,
 def rebuild_report(run_dir: Path) -> dict:
     """Recompute metrics, report and plots from the run's own files: ``scenario.toml`` and the
     MCAP recording of a networked run (``run.mcap``, used alone), else ``arrays.npz``."""
-    from dfcoa_net.rundir.collector import recording_from_mcap
+    from dfcoa_net.rundir.collector import mcap_segments, recording_from_mcap
 
     run_dir = Path(run_dir)
     scenario_path = run_dir / "scenario.toml"
@@ -79,8 +79,8 @@ def rebuild_report(run_dir: Path) -> dict:
         raise FileNotFoundError("missing scenario.toml")
     scenario, base = load_scenario(scenario_path)
     grid = grid_from_config(scenario.map, base)
-    if (run_dir / "run.mcap").exists():
-        rec, bad = recording_from_mcap(run_dir / "run.mcap", scenario, grid)
+    if mcap_segments(run_dir):
+        rec, bad = recording_from_mcap(mcap_segments(run_dir), scenario, grid)
         if rec.ticks == 0:
             raise FileNotFoundError("run.mcap holds no complete tick")
         return write_outputs(rec, grid, scenario, run_dir, invalid_messages=bad)

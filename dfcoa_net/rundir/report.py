@@ -6,6 +6,8 @@ Pure formatting of a ``metrics.json`` dict; the paper's figures are the publishe
 
 from __future__ import annotations
 
+from dfcoa_net.metrics.verdict import verdict_line
+
 # (key, label, unit, paper scenario 1, paper scenario 2)
 TABLE5_ROWS: tuple[tuple[str, str, str, float | None, float | None], ...] = (
     ("fce_rms_m", "FCE (RMS)", "m", 0.9516, 1.0008),
@@ -71,7 +73,8 @@ def table_rows(metrics: dict) -> list[tuple[str, str, str, str]]:
 
 def render_markdown(metrics: dict, extra_sections: list[str] | None = None) -> str:
     sc = metrics.get("scenario", "?")
-    head = (f"# DFCOA run report: {sc}\n\n"
+    v = metrics.get("verdict")
+    head = ((f"**{verdict_line(v)}**\n\n" if v else "") + f"# DFCOA run report: {sc}\n\n"
             f"- agents: {metrics.get('agents')}, seed: {metrics.get('seed')}, "
             f"mode: {metrics.get('mode')}, ticks: {metrics.get('ticks')}\n"
             f"- VFH profile: {metrics.get('vfh_profile', '?')}\n"
@@ -99,4 +102,6 @@ def console_table(metrics: dict):
         t.add_column(name, justify=justify)
     for row in table_rows(metrics):
         t.add_row(*row)
+    if metrics.get("verdict"):
+        t.caption = verdict_line(metrics["verdict"])
     return t

@@ -32,15 +32,18 @@ def test_same_seed_same_metrics_and_report_rebuild(configs_dir, tmp_path):
     for name in ("a", "b"):
         res = run_cli("simulate", str(scen), "--seed", "7", "--out", str(tmp_path / name),
                    "--no-plots", cwd=tmp_path)
-        assert res.returncode == 0, res.stderr[-2000:]
+        # 12 s is not enough to reach the goal: the verdict says so and the exit is 1
+        assert res.returncode == 1, res.stderr[-2000:]
         outs.append((tmp_path / name / "metrics.json").read_bytes())
     assert outs[0] == outs[1]
     m = json.loads(outs[0])
     assert m["seed"] == 7 and m["ticks"] == 120 and m["agents"] == 4
+    assert m["verdict"]["codes"] == ["duration"] and "time cap (tick 119)" in (
+        tmp_path / "a" / "report.md").read_text().splitlines()[0]
     # a different seed changes the noise, hence the figures
     res = run_cli("simulate", str(scen), "--seed", "8", "--out", str(tmp_path / "c"), "--no-plots",
                cwd=tmp_path)
-    assert res.returncode == 0
+    assert res.returncode == 1
     assert (tmp_path / "c" / "metrics.json").read_bytes() != outs[0]
     # the report rebuilds metrics.json from the run directory's own files alone
     (tmp_path / "a" / "metrics.json").unlink()

@@ -160,8 +160,9 @@ def test_realtime_mode_keeps_pace_and_times_every_tick(tmp_path):
     scen.write_text(scenario_toml(sc.with_overrides(duration_s=40.0)))
     up = run_cli("up", "--agents", "4", "--scenario", str(scen), "--mode", "realtime",
               "--speed", "4", "--out", str(tmp_path / "rt"), "--fleet", "rt", cwd=tmp_path)
-    assert up.returncode == 0, up.stdout[-3000:] + up.stderr[-2000:]
     m = json.loads((tmp_path / "rt" / "metrics.json").read_text())
+    # 40 s do not reach the goal: the one failure of the verdict, and so exit 1
+    assert up.returncode == 1 and m["verdict"]["codes"] == ["duration"], up.stdout[-3000:]
     assert m["mode"] == "realtime" and m["ticks"] == 400 and m["collisions"] == 0
     # the accounting, whatever the machine's load (how many miss is the benchmark's to say):
     # every tick, each of the 4 live agents is either timed (an answer within its period) or

@@ -37,3 +37,14 @@ def test_drop_counter_counts_and_rate_limits_logging():
     assert d.count(err)
     assert d.counts[("cmd", "range")] == 5 and d.total == 6
     assert d.take_since_log("cmd", "range") == 5 and d.take_since_log("cmd", "range") == 0
+
+
+def test_freshness_refuses_an_implausible_sequence_jump():
+    f = Freshness()
+    assert not f.accept(1, 5, 2**62, seq_slack=2)  # a first command cannot be that far ahead
+    assert f.accept(1, 5, 5, seq_slack=2) and f.accept(1, 6, 6, seq_slack=2)
+    assert f.accept(1, 6, 7, seq_slack=2)  # a stop command: same tick, the next seq
+    assert not f.accept(1, 6, 2**62, seq_slack=2)  # the forged "always newer" command
+    assert f.accept(1, 9, 12, seq_slack=2)  # three ticks on: at most 3 + 2 more
+    assert f.accept(1, 40, 0, seq_slack=2)  # a restarted agent counts from 0 again
+    assert f.rejected["seq"] == 2

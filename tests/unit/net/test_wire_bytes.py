@@ -174,7 +174,7 @@ OLD_LIMITS_DEFAULT = {
 }
 
 
-@pytest.mark.parametrize("name", list(CASES))
+@pytest.mark.parametrize("name", [n for n in CASES if n in GOLDEN])
 def test_encode_gives_the_old_bytes(name):
     assert M.encode(CASES[name]).hex() == GOLDEN[name]
 
@@ -182,10 +182,11 @@ def test_encode_gives_the_old_bytes(name):
 @pytest.mark.parametrize("limits, old", [(LIM, OLD_LIMITS_LIM),
                                          (M.DEFAULT_LIMITS, OLD_LIMITS_DEFAULT)])
 def test_unpack_limits_are_the_old_ones(limits, old):
-    assert {k: tuple(vars(M.unpack_limits(k, limits)).values()) for k in M.KINDS} == old
+    # the kinds the old encoders had (the mission's end came after them)
+    assert {k: tuple(vars(M.unpack_limits(k, limits)).values()) for k in old} == old
 
 
-@pytest.mark.parametrize("name", [n for n in CASES if n != "cmd_nan"])
+@pytest.mark.parametrize("name", [n for n in CASES if n in GOLDEN and n != "cmd_nan"])
 def test_the_old_bytes_decode_and_encode_back(name):
     kind = type(CASES[name]).__wire__.kind
     data = bytes.fromhex(GOLDEN[name])

@@ -12,6 +12,7 @@ from dfcoa_net.state import (
     Clock,
     Command,
     Event,
+    MissionEnd,
     Plan,
     SensorFrame,
     TruthFrame,
@@ -33,4 +34,5 @@ EXAMPLES = {
                         np.array([True, True, False]), [(0, "map"), (2, "robot")],
                         np.array([0.4, np.nan, 1.2]), 1),
     "event": Event("supervisor", "kill", "agent2", "start", 7, 0.7, 1.7e9, "SIGKILL"),
+    "end": MissionEnd(864, "goal", 0, 2, "0f" * 16),
 }
