@@ -11,21 +11,24 @@ older one: answering stale ticks helps no one.
 Each stream also bounds the other: a VL state more than ``horizon`` ticks past the newest sensor
 frame (before any frame: past tick ``horizon``), or a frame more than ``horizon`` past the
 newest VL state, is implausible and refused without being adopted, so one far-future message
-cannot lock the genuine ones out. The sensor stream, the world's, starts the pair: a restarted
-agent's first frame is taken whatever its tick (below the mission's last, ``n_ticks``).
+cannot lock the genuine ones out; a run of them that follow each other is a stream that jumped
+(a link was down) and is followed (``dfcoa_net.net.gate.Horizon``). The sensor stream, the
+world's, starts the pair: a restarted agent's first frame is taken whatever its tick (below the
+mission's last, ``n_ticks``).
 """
 
 from __future__ import annotations
 
-from dfcoa_net.net.gate import Freshness
+from dfcoa_net.net.gate import Freshness, Horizon
 from dfcoa_net.state import SensorFrame, VLState
 
 
 class Pairing:
     def __init__(self, lockstep: bool, horizon: int = 5, n_ticks: int = 2**62,
                  keep_ticks: int = 64):
-        self.lockstep, self.horizon, self.n_ticks = lockstep, horizon, n_ticks
+        self.lockstep, self.n_ticks = lockstep, n_ticks
         self._fresh = Freshness()
+        self._vl_ahead, self._frame_ahead = Horizon(horizon), Horizon(horizon)
         self._newest_frame = -1
         self._vl: dict[int, VLState] = {}  # lockstep: VL states by tick, the last keep_ticks
         self._newest: VLState | None = None
@@ -33,8 +36,9 @@ class Pairing:
         self._keep = keep_ticks
 
     def add_vl(self, vl: VLState) -> list | None:
-        horizon = min(self._newest_frame + self.horizon, self.n_ticks - 1 + self.horizon)
-        if not self._fresh.accept("vl", vl.tick, horizon=horizon):
+        # the leader runs at most one tick ahead of the clock, never past the mission's end
+        if vl.tick > self.n_ticks or not self._vl_ahead.allows(vl.tick, self._newest_frame) or (
+                not self._fresh.accept("vl", vl.tick)):
             return None
         self._newest = vl
         if self.lockstep:
@@ -44,9 +48,9 @@ class Pairing:
         return self._ready()
 
     def add_sensors(self, frame: SensorFrame) -> list | None:
-        horizon = self.n_ticks - 1 if self._newest is None else min(
-            self._newest.tick + self.horizon, self.n_ticks - 1)
-        if not self._fresh.accept("sensors", frame.tick, horizon=horizon):
+        newest_vl = None if self._newest is None else self._newest.tick
+        if frame.tick >= self.n_ticks or not self._frame_ahead.allows(frame.tick, newest_vl) or (
+                not self._fresh.accept("sensors", frame.tick)):
             return None
         self._newest_frame = frame.tick
         self._pending = frame

@@ -75,7 +75,8 @@ def fleet_setup(scenario: Scenario, grid: OccupancyGrid) -> Setup:
     inside = np.flatnonzero(clearance < scenario.robot.body_radius_m)
     if len(inside):
         where = ", ".join(f"agent {i + 1} at ({poses0[i, 0]:.2f}, {poses0[i, 1]:.2f})"
-                          for i in inside)
+                          for i in inside[:4]) + (
+            f" and {len(inside) - 4} more agents" if len(inside) > 4 else "")
         raise StartPoseError(f"{scenario.name}: {where} would start inside an obstacle or "
                              f"outside the map; choose another formation shape, spacing or start")
     return Setup(scenario, grid, plan, offsets, poses0)

@@ -25,6 +25,7 @@ from dfcoa_net.fleet import Setup, fleet_setup
 from dfcoa_net.leader.core import VirtualLeader
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys, messages
+from dfcoa_net.net.gate import Horizon
 from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.state import Event, Plan
 
@@ -39,12 +40,15 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
                       messages.Limits.of(scenario)) as sh:
         state_pub = sh.publisher(keys.vl_state(sh.fleet), reliable_block=lockstep)
         plan_pub = sh.publisher(keys.vl_plan(sh.fleet))
+        ahead = Horizon(net.tick_horizon)
+
         def on_clock(_key: str, clock) -> None:
             # a clock past the mission, or further ahead of the last one than the world can
             # move, is forged: adopting it would run the VL ahead and stall it there
-            horizon = scenario.n_ticks - 1 if newest[0] < 0 else min(
-                newest[0] + net.tick_horizon, scenario.n_ticks - 1)
-            if sh.fresh("clock", "world", clock.tick, horizon=horizon):
+            plausible = ahead.allows(clock.tick, None if newest[0] < 0 else newest[0])
+            if not plausible:
+                sh.drop("clock", "future", f"tick {clock.tick}")
+            elif sh.fresh("clock", "world", clock.tick, horizon=scenario.n_ticks - 1):
                 newest[0] = clock.tick
                 ticks.put(clock)
 

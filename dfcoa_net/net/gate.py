@@ -114,3 +114,29 @@ class DropCounter:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+class Horizon:
+    """How far ahead of a reference tick a stream's next tick may be (``horizon``), with
+    re-anchoring: a genuine stream that jumped (the link was down, its ticks in between were
+    lost) arrives as a run of ticks, each a little past the one before; ``resync`` of those in
+    a row are taken as the stream's new present. One forged far-future tick, or scattered
+    ones, never are."""
+
+    def __init__(self, horizon: int, resync: int = 3):
+        self.horizon, self.resync = horizon, resync
+        self._run: list[int] = []
+
+    def allows(self, tick: int, reference: int | None) -> bool:
+        if reference is None or tick <= reference + self.horizon:
+            self._run.clear()
+            return True
+        run = self._run
+        if run and run[-1] < tick <= run[-1] + self.horizon:
+            run.append(tick)
+        else:
+            run[:] = [tick]
+        if len(run) >= self.resync:
+            run.clear()
+            return True
+        return False

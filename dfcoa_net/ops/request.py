@@ -98,16 +98,9 @@ def resolve_request(scenario: Scenario, grid: OccupancyGrid, run_dir: Path, *,
     """Validate a run and create its run directory; raises ``StartPoseError``,
     ``PlanningError`` or ``ValueError`` (with a one-line message) before touching the disk.
     ``force``: start a fleet even where this machine's memory looks too small for it."""
-    fleet_setup(scenario, grid)  # refuse a bad start or an unreachable goal now
-    keys.check_fleet(fleet)
-    selection = Selection.parse(only, scenario.formation.n_agents)
-    if not (math.isfinite(speed) and 0.01 <= speed <= 1000):
-        raise ValueError(f"--speed {speed}: a realtime speed-up in [0.01, 1000]")
-    if connect is not None and FaultTimeline.link_targets(list(scenario.faults)) and (
-            not connect.startswith("tcp/")):
-        raise ValueError(f"--connect {connect}: link faults (delay, partition, reset) need a "
-                         "tcp/HOST:PORT router endpoint")
-    n_procs = len(selection.agent_ids) + len(selection.roles) + (1 if connect is None else 0) + (
+    # what this machine cannot hold is refused first, before any planning
+    sel = Selection.parse(only, scenario.formation.n_agents)
+    n_procs = len(sel.agent_ids) + len(sel.roles) + (1 if connect is None else 0) + (
         1 if standby else 0)
     need_mb = n_procs * scenario.supervisor.memory_per_process_mb
     have_mb = available_memory_mb()
@@ -115,6 +108,14 @@ def resolve_request(scenario: Scenario, grid: OccupancyGrid, run_dir: Path, *,
         raise ValueError(f"{n_procs} processes need about {need_mb / 1024:.1f} GB and this "
                          f"machine has {have_mb / 1024:.1f} GB available (supervisor."
                          "memory_per_process_mb); use fewer agents, or --force")
+    fleet_setup(scenario, grid)  # refuse a bad start or an unreachable goal now
+    keys.check_fleet(fleet)
+    if not (math.isfinite(speed) and 0.01 <= speed <= 1000):
+        raise ValueError(f"--speed {speed}: a realtime speed-up in [0.01, 1000]")
+    if connect is not None and FaultTimeline.link_targets(list(scenario.faults)) and (
+            not connect.startswith("tcp/")):
+        raise ValueError(f"--connect {connect}: link faults (delay, partition, reset) need a "
+                         "tcp/HOST:PORT router endpoint")
     _check_run_dir(run_dir, disk_needed_mb(scenario))
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -122,7 +123,7 @@ def resolve_request(scenario: Scenario, grid: OccupancyGrid, run_dir: Path, *,
     except OSError as exc:
         raise ValueError(f"--out {run_dir}: {exc.strerror}") from exc
     return RunRequest(scenario, run_dir, mode, speed, fleet, connect,
-                      selection if only else None, standby, log or LogConfig())
+                      sel if only else None, standby, log or LogConfig())
 
 
 def available_memory_mb() -> float | None:

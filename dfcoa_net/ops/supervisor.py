@@ -35,6 +35,7 @@ from dfcoa_net.config import Mode, NetworkConfig
 from dfcoa_net.fleet import warm_kernels
 from dfcoa_net.metrics.verdict import verdict_line
 from dfcoa_net.net import keys
+from dfcoa_net.net.gate import Horizon
 from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.ops.fault_runner import FaultRunner
 from dfcoa_net.ops.procs import Proc, ProcessGroup, free_port
@@ -66,15 +67,17 @@ class FleetResult:
 class _Watch:
     """The supervisor's own view of the fleet: tokens seen, the newest clock tick."""
 
-    def __init__(self, n_ticks: int):
-        self.n_ticks = n_ticks
+    def __init__(self, n_ticks: int, horizon: int):
+        self.n_ticks, self.ahead = n_ticks, Horizon(horizon)
         self.lock = threading.Lock()
         self.alive: set[tuple[str, str]] = set()
         self.tick, self.first_at, self.last_at = -1, None, None
 
     def on_clock(self, _key: str, clock) -> None:
         with self.lock:
-            if self.tick < clock.tick < self.n_ticks:  # a later tick than the mission has: forged
+            # past the mission's end, or a jump no world makes: a forged clock
+            if self.tick < clock.tick < self.n_ticks and self.ahead.allows(
+                    clock.tick, None if self.tick < 0 else self.tick):
                 self.tick, self.last_at = clock.tick, time.time()
                 self.first_at = self.first_at or self.last_at
 
@@ -99,7 +102,7 @@ class Supervisor:
         self.sc = req.scenario
         self.policy = self.sc.supervisor
         self.group = ProcessGroup(req.run_dir, req.log)
-        self.watch = _Watch(self.sc.n_ticks)
+        self.watch = _Watch(self.sc.n_ticks, NetworkConfig().tick_horizon)
         self.shell: ProcessShell | None = None
         self.world: Proc | None = None
         self.endpoint = req.connect or f"tcp/127.0.0.1:{free_port()}"

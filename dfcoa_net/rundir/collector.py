@@ -24,6 +24,7 @@ from dfcoa_net.config import Scenario
 from dfcoa_net.fleet import fleet_setup
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys, messages
+from dfcoa_net.net.gate import Horizon
 from dfcoa_net.recording import Recording
 from dfcoa_net.rundir.mcap_log import read_messages, read_metadata
 from dfcoa_net.state import MODES
@@ -38,6 +39,7 @@ class Collector:
         self.n, self.n_ticks, self.horizon = n_agents, n_ticks, horizon_ticks
         self.lock = threading.Lock()
         self.clock = -1  # the newest plausible clock tick
+        self._clock_ahead = Horizon(horizon_ticks)
         self.truth: dict[int, object] = {}
         self.vl: dict[int, object] = {}
         self.cmds: dict[int, dict[int, object]] = {}
@@ -60,8 +62,9 @@ class Collector:
                     return "repeat"
                 self.end = msg
                 return None
-            if kind == "clock":
-                if msg.tick >= self.n_ticks:
+            if kind == "clock":  # the world's clock cannot jump, nor pass the mission's end
+                if msg.tick >= self.n_ticks or not self._clock_ahead.allows(
+                        msg.tick, None if self.clock < 0 else self.clock):
                     return "future"
                 self.clock = max(self.clock, msg.tick)
                 return None
@@ -80,10 +83,12 @@ class Collector:
             return None
 
     def complete(self) -> bool:
-        """The world's last word is here and every tick up to it is held."""
+        """The world's last word is here and every tick up to it, from the first this
+        collector holds (a restarted recorder's first), is held."""
         with self.lock:
+            first = min(self.truth, default=0)
             return self.end is not None and all(
-                k in self.truth for k in range(self.end.last_tick + 1))
+                k in self.truth for k in range(first, self.end.last_tick + 1))
 
     def recording(self, rec: Recording) -> Recording:
         with self.lock:

@@ -55,6 +55,22 @@ def _old_tick_messages() -> dict[str, bytes]:
     }
 
 
+def _implausible_messages(now: int) -> dict[str, bytes]:
+    """Well-formed messages whose ticks or sequence numbers no genuine sender can have: one
+    accepted far-future tick would lock the genuine stream out for the rest of the run."""
+    far = 10**12
+    return {
+        keys.vl_state(FLEET): messages.encode(
+            VLState(far, 0.1, np.array([1.0, 1.0, 0.0]), np.array([0.3, 0.0]), False, 0.0)),
+        keys.sensors(FLEET, 3): messages.encode(SensorFrame(
+            3, far, 0.1, -np.pi, np.pi / 180, np.full(360, 1.0, np.float32), np.zeros(3),
+            np.zeros(2))),
+        keys.clock(FLEET): messages.encode(Clock(now + 300, 0.1)),
+        # the current tick, with a sequence number that would always win
+        keys.cmd(FLEET, 2): messages.encode(Command(2, now, 2**62, 0.6, 1.0, 0.0)),
+    }
+
+
 @pytest.mark.slow
 def test_garbage_on_every_topic_changes_nothing(tmp_path):
     router = RouterProc(free_port())
@@ -82,6 +98,7 @@ def test_garbage_on_every_topic_changes_nothing(tmp_path):
                 pubs = {t: fs.publisher(t) for t in topics}
                 rng = np.random.default_rng(0)
                 old = _old_tick_messages()
+                fs.declare_alive("agent", 3)  # a duplicate token of a live agent
                 for _round in range(15):
                     if up.poll() is not None:
                         break
@@ -89,7 +106,7 @@ def test_garbage_on_every_topic_changes_nothing(tmp_path):
                         for payload in _payloads(rng):
                             pub.put(payload)
                             sent += 1
-                    for t, payload in old.items():
+                    for t, payload in (*old.items(), *_implausible_messages(ticks[-1]).items()):
                         pubs[t].put(payload)
                         sent += 1
                     time.sleep(0.2)

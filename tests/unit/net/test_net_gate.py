@@ -48,3 +48,15 @@ def test_freshness_refuses_an_implausible_sequence_jump():
     assert f.accept(1, 9, 12, seq_slack=2)  # three ticks on: at most 3 + 2 more
     assert f.accept(1, 40, 0, seq_slack=2)  # a restarted agent counts from 0 again
     assert f.rejected["seq"] == 2
+
+
+def test_a_horizon_refuses_a_jump_but_follows_a_stream_that_jumped():
+    from dfcoa_net.net.gate import Horizon
+
+    h = Horizon(5, resync=3)
+    assert h.allows(3, None) and h.allows(8, 3) and not h.allows(9, 3)
+    assert not h.allows(10**12, 8)  # a forged far-future tick ...
+    assert not h.allows(10**12 + 1, 8)  # ... and its echo: still two, not a run of three
+    assert not h.allows(40, 8) and not h.allows(41, 8)  # after an outage, the genuine stream
+    assert h.allows(42, 8)  # third in a row: the stream's new present
+    assert not h.allows(90, 42) and not h.allows(200, 42) and not h.allows(300, 42)
