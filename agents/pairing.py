@@ -8,13 +8,13 @@ VL state no newer than the newest held, is refused (``add_*`` return None), so a
 message can neither be answered nor disturb the filter. A newer frame replaces an unanswered
 older one: answering stale ticks helps no one.
 
-Each stream also bounds the other: a VL state more than ``horizon`` ticks past the newest sensor
-frame (before any frame: past tick ``horizon``), or a frame more than ``horizon`` past the
-newest VL state, is implausible and refused without being adopted, so one far-future message
-cannot lock the genuine ones out; a run of them that follow each other is a stream that jumped
-(a link was down) and is followed (``dfcoa_net.net.gate.Horizon``). The sensor stream, the
-world's, starts the pair: a restarted agent's first frame is taken whatever its tick (below the
-mission's last, ``n_ticks``).
+Ticks must also be plausible: a VL state more than ``horizon`` ticks past the newest sensor
+frame (before any frame: past tick ``horizon``), or a frame more than ``horizon`` past the newest
+frame, is refused without being adopted, so one far-future message cannot lock the genuine ones
+out; a run of them that follow each other is a stream that jumped (a link was down, the agent
+was frozen) and is followed (``dfcoa_net.net.gate.Horizon``). The sensor stream is the world's,
+the agent's clock: it goes on while the VL stops (a leader cut off), and a restarted agent's
+first frame is taken whatever its tick (below the mission's last, ``n_ticks``).
 """
 
 from __future__ import annotations
@@ -48,8 +48,8 @@ class Pairing:
         return self._ready()
 
     def add_sensors(self, frame: SensorFrame) -> list | None:
-        newest_vl = None if self._newest is None else self._newest.tick
-        if frame.tick >= self.n_ticks or not self._frame_ahead.allows(frame.tick, newest_vl) or (
+        newest = None if self._newest_frame < 0 else self._newest_frame
+        if frame.tick >= self.n_ticks or not self._frame_ahead.allows(frame.tick, newest) or (
                 not self._fresh.accept("sensors", frame.tick)):
             return None
         self._newest_frame = frame.tick

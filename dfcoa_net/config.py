@@ -382,6 +382,10 @@ class NetworkConfig(Strict):
     connect: list[str] = []  # endpoints, e.g. "tcp/127.0.0.1:7447"
     listen: list[str] = []  # router only
     lease_s: Annotated[float, Field(ge=0.2, le=60)] = 1.0
+    # lockstep's links get a longer lease: two busy loops on a 2-core machine starved a
+    # process's Zenoh threads past 1 s in about 1 run of 4 (a token lost and back at once, a
+    # message lost with it); determinism matters more there than noticing a freeze in 1 s
+    lockstep_lease_s: Annotated[float, Field(ge=0.2, le=60)] = 3.0
     keep_alive: Annotated[int, Field(ge=1, le=16)] = 4  # keep-alives per lease
     close_timeout_s: PosFloat = 5.0  # zenoh can hang at close: never wait longer
     startup_timeout_s: PosFloat = 60.0  # the world waits this long for every token

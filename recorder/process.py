@@ -23,9 +23,6 @@ builds the run's figures from every segment.
 
 from __future__ import annotations
 
-import errno
-import shutil
-import threading
 import time
 from pathlib import Path
 
@@ -35,60 +32,12 @@ from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys, messages
 from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.net.validate import DecodeError
+from dfcoa_net.recorder.sink import FULL, Sink
 from dfcoa_net.recording import Recording
 from dfcoa_net.rundir.collector import Collector, kind_of, mcap_segments, recording_from_mcap
-from dfcoa_net.rundir.files import save_recording
-from dfcoa_net.rundir.mcap_log import McapLog
+from dfcoa_net.rundir.files import EXIT_DISK_FULL, save_recording
 from dfcoa_net.rundir.outputs import write_outputs
 from dfcoa_net.state import Event
-
-EXIT_DISK_FULL = 5
-_FULL = (errno.ENOSPC, errno.EDQUOT)
-
-
-class _Sink:
-    """The MCAP file and the disk it is on: writes until the disk is full, then stops."""
-
-    def __init__(self, run_dir: Path, segment: Path, reserve_mb: float):
-        self.lock = threading.Lock()
-        self.run_dir, self.closed, self.full = run_dir, False, False
-        self.reserve = run_dir / ".disk-reserve"
-        self.reserve_bytes = int(reserve_mb * 1e6)
-        with open(self.reserve, "wb") as fh:  # room to finish the files when the disk fills
-            fh.write(b"\0" * self.reserve_bytes)
-        self.log = McapLog(segment)
-
-    def write(self, key: str, kind: str, payload: bytes) -> None:
-        with self.lock:
-            if self.closed or self.full:
-                return
-            try:
-                self.log.write(key, kind, payload, time.time_ns())
-            except OSError as exc:
-                if exc.errno not in _FULL:
-                    raise
-                self.full = True
-
-    def low_on_space(self) -> bool:
-        """Free space below the reserve: stop before a write fails."""
-        try:
-            if shutil.disk_usage(self.run_dir).free < self.reserve_bytes // 2:
-                with self.lock:
-                    self.full = True
-        except OSError:
-            pass
-        return self.full
-
-    def close(self, metadata: dict) -> None:
-        with self.lock:
-            self.closed = True
-            if self.full:
-                self.reserve.unlink(missing_ok=True)
-            try:
-                self.log.metadata("dfcoa.recorder", metadata)
-            finally:
-                self.log.close()
-        self.reserve.unlink(missing_ok=True)
 
 
 def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, run_dir: Path,
@@ -98,7 +47,7 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
     run_dir.mkdir(parents=True, exist_ok=True)
     earlier = mcap_segments(run_dir) if resume else []
     segment = run_dir / (f"run.{len(earlier)}.mcap" if earlier else "run.mcap")
-    sink = _Sink(run_dir, segment, scenario.supervisor.disk_reserve_mb)
+    sink = Sink(run_dir, segment, scenario.supervisor.disk_reserve_mb)
     sink.log.metadata("dfcoa.run", {"mode": mode.value, "scenario": scenario.name,
                                     "agents": setup.n_agents, "seed": scenario.seed})
     with ProcessShell("recorder", 0, net, messages.Limits.of(scenario)) as sh:
@@ -163,7 +112,7 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
     try:
         save_recording(rec, run_dir / "arrays.npz")
     except OSError as exc:
-        if exc.errno not in _FULL:
+        if exc.errno not in FULL:
             raise
         sh.log.error("disk full at %s: arrays.npz not written (run.mcap has it all)", run_dir)
     return EXIT_DISK_FULL if sink.full else 0

@@ -21,7 +21,6 @@ the agent is served again. Each change is published as a presence ``Event``.
 from __future__ import annotations
 
 import hashlib
-import threading
 import time
 
 import numpy as np
@@ -33,90 +32,7 @@ from dfcoa_net.net import keys, messages
 from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.state import Clock, Event, MissionEnd, TruthFrame
 from dfcoa_net.world.commands import CommandHold
-
-
-class _Inbox:
-    """What the world is waiting for, filled from Zenoh's threads under ``cond``."""
-
-    def __init__(self, sh: ProcessShell, lockstep: bool, traffic_s: float):
-        self.sh, self.lockstep, self.traffic_s = sh, lockstep, traffic_s
-        self.cond = threading.Condition()
-        self.vl: dict[int, object] = {}
-        self.vl_at = 0.0  # perf_counter of the newest VL state
-        self.cmds: dict[int, object] = {}  # agent id -> newest Command
-        self.cmd_arrival: dict[int, float] = {}  # agent id -> perf_counter at arrival
-        self.alive: set[tuple[str, str]] = set()
-        self.up_at: dict[tuple[str, str], float] = {}  # perf_counter the token came up
-        self.tick = 0  # the tick being run: commands for later ticks cannot be genuine
-        self.changes: list[tuple[str, str, bool, float]] = []  # presence changes to announce
-
-    def on_vl(self, _key: str, vl) -> None:
-        with self.cond:
-            # the first VL(k) wins; lockstep takes none for a tick already run, and none from
-            # further ahead than the leader can be (it runs one tick ahead of the clock)
-            if (self.lockstep and vl.tick < self.tick) or not self.sh.fresh(
-                    "vl_state", "vl", vl.tick, horizon=self.tick + self.sh.net.tick_horizon):
-                return
-            self.vl[vl.tick] = vl
-            self.vl_at = time.perf_counter()
-            for t in [t for t in self.vl if t < vl.tick - 64]:
-                del self.vl[t]
-            self.cond.notify_all()
-
-    def on_cmd(self, key: str, cmd) -> None:
-        if keys.parse_agent_id(key, self.sh.fleet) != cmd.agent_id:
-            self.sh.drop("cmd", "agent", "id does not match the key")
-            return
-        with self.cond:
-            # an agent's seq counts its commands: one a tick, and a stop command between
-            if not self.sh.fresh("cmd", cmd.agent_id, cmd.tick, cmd.seq, horizon=self.tick,
-                                 seq_slack=2):
-                return
-            self.cmds[cmd.agent_id] = cmd
-            self.cmd_arrival[cmd.agent_id] = time.perf_counter()
-            self.cond.notify_all()
-
-    def on_alive(self, role: str, ident: str, up: bool) -> None:
-        with self.cond:
-            if role != "world" and up != ((role, ident) in self.alive):
-                self.changes.append((role, ident, up, time.time()))
-            (self.alive.add if up else self.alive.discard)((role, ident))
-            if up:
-                self.up_at[(role, ident)] = time.perf_counter()
-            self.cond.notify_all()
-
-    def start_clock(self) -> None:
-        """Tick 0: every token's grace for its first traffic starts now."""
-        with self.cond:
-            now = time.perf_counter()
-            self.up_at = {who: now for who in self.up_at}
-            self.vl_at = now
-
-    def present(self, agent_id: int, now: float) -> bool:
-        """Token up and traffic (a command) within ``traffic_s``, or the token newer than
-        that: a token alone (stale, or forged) is not an agent that answers (call locked)."""
-        who = ("agent", str(agent_id))
-        if who not in self.alive:
-            return False
-        last = max(self.cmd_arrival.get(agent_id, -1e18), self.up_at.get(who, -1e18))
-        return now - last <= self.traffic_s
-
-    def leader_present(self, now: float) -> bool:
-        return ("leader", "primary") in self.alive and now - self.vl_at <= self.traffic_s
-
-    def wait(self, pred, timeout_s: float) -> bool:
-        end = time.monotonic() + timeout_s
-        with self.cond:
-            while not pred():
-                left = end - time.monotonic()
-                if left <= 0 or self.sh.stop.is_set():
-                    return pred()
-                self.cond.wait(min(left, 0.2))
-            return True
-
-    def agents_up(self) -> set[int]:
-        """Agents whose token is up: they get sensors (a stalled one can come back)."""
-        return {int(i) for r, i in self.alive if r == "agent" and i.isdigit()}
+from dfcoa_net.world.inbox import Inbox
 
 
 def run_world(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
@@ -127,7 +43,7 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
     # how long a token may go without traffic: lockstep's answer deadline, realtime's braking
     traffic_s = net.lockstep_deadline_s if lockstep else scenario.timeouts.cmd_timeout_s
     with ProcessShell("world", 0, net, messages.Limits.of(scenario)) as sh:
-        box = _Inbox(sh, lockstep, traffic_s)
+        box = Inbox(sh, lockstep, traffic_s)
         pubs = {"clock": sh.publisher(keys.clock(sh.fleet)),
                 "truth": sh.publisher(keys.truth(sh.fleet)),
                 "event": sh.publisher(keys.events(sh.fleet)),
@@ -155,7 +71,7 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
     return 0
 
 
-def _announce(box: _Inbox, event_pub, k: int, dt: float) -> None:
+def _announce(box: Inbox, event_pub, k: int, dt: float) -> None:
     with box.cond:
         changes, box.changes = box.changes, []
     for role, ident, up, wall_s in changes:
@@ -165,7 +81,7 @@ def _announce(box: _Inbox, event_pub, k: int, dt: float) -> None:
         box.sh.log.info("tick %d: %s %s %s", k, role, ident, "up" if up else "down")
 
 
-def _run(scenario: Scenario, world, box: _Inbox, pubs: dict, cmd_deadline_s: float,
+def _run(scenario: Scenario, world, box: Inbox, pubs: dict, cmd_deadline_s: float,
          speed: float) -> MissionEnd:
     dt, n, lockstep = scenario.dt_s, scenario.formation.n_agents, box.lockstep
     stop_rule = StopRule(scenario)

@@ -1,9 +1,9 @@
 """The command line's shared pieces: the typer apps, the consoles, one-line errors, loading a
 scenario with its overrides, the global log options, the option types several commands share.
 
-Exit codes: 0 success, 1 a run failed (goal missed is not a failure; a crash is), 2 bad input
-(a wrong file, field or value; the message names the file, the field and the reason), 130
-interrupted.
+Exit codes: 0 success, 1 a run failed (its verdict: the mission did not complete as planned; or
+a process crashed), 2 bad input (a wrong file, field or value; the message names the file, the
+field and the reason), 130 interrupted.
 """
 
 from __future__ import annotations

@@ -27,17 +27,20 @@ from dfcoa_net.config import Mode, NetworkConfig
 from dfcoa_net.loader import format_validation_error
 from dfcoa_net.logs import setup_logging
 
+LeaseOpt = Annotated[float, typer.Option(min=0.2, max=60, help="Zenoh lease in seconds: a "
+                                          "link silent this long is dead.")]
 SupervisorOpt = Annotated[str | None, typer.Option(
     hidden=True, help="The id of the supervisor that started this process (it stops when that "
     "supervisor's token has gone).")]
 
 
 def _setup(ctx: typer.Context, role: str, ident, scenario: str, agents: int | None,
-           seed: int | None, connect: list[str], fleet: str, supervisor: str | None):
+           seed: int | None, connect: list[str], fleet: str, supervisor: str | None,
+           lease_s: float):
     setup_logging(log_config(ctx), role, ident)
     sc, grid = load(scenario, fleet_overrides(agents, seed))
     try:
-        net = NetworkConfig(connect=connect, fleet=fleet, supervisor=supervisor)
+        net = NetworkConfig(connect=connect, fleet=fleet, supervisor=supervisor, lease_s=lease_s)
     except ValidationError as exc:
         raise fail(format_validation_error("command line", exc)) from exc
     return sc, grid, net
@@ -46,18 +49,20 @@ def _setup(ctx: typer.Context, role: str, ident, scenario: str, agents: int | No
 @app.command()
 def world(ctx: typer.Context, connect: ConnectOpt, scenario: ScenarioOpt = "scenario1",
           agents: AgentsOpt = None, fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep,
-          speed: SpeedOpt = 1.0, seed: SeedOpt = None, supervisor: SupervisorOpt = None) -> None:
+          speed: SpeedOpt = 1.0, seed: SeedOpt = None, supervisor: SupervisorOpt = None,
+          lease_s: LeaseOpt = 1.0) -> None:
     """The world server: clock, kinematics, collisions, LiDAR and odometry of every UGV."""
     from dfcoa_net.world.process import run_world
 
-    sc, grid, net = _setup(ctx, "world", 0, scenario, agents, seed, connect, fleet, supervisor)
+    sc, grid, net = _setup(ctx, "world", 0, scenario, agents, seed, connect, fleet, supervisor,
+                           lease_s)
     raise typer.Exit(run_world(sc, grid, net, mode, speed))
 
 
 @app.command()
 def leader(ctx: typer.Context, connect: ConnectOpt, scenario: ScenarioOpt = "scenario1",
            agents: AgentsOpt = None, fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep,
-           seed: SeedOpt = None, supervisor: SupervisorOpt = None,
+           seed: SeedOpt = None, supervisor: SupervisorOpt = None, lease_s: LeaseOpt = 1.0,
            standby: Annotated[bool, typer.Option(
                help="Hot standby: follow the primary's VL state and take over from it when "
                "its liveliness token goes away.")] = False) -> None:
@@ -65,7 +70,7 @@ def leader(ctx: typer.Context, connect: ConnectOpt, scenario: ScenarioOpt = "sce
     from dfcoa_net.leader.process import run_leader
 
     sc, grid, net = _setup(ctx, "leader", "standby" if standby else "primary", scenario, agents,
-                           seed, connect, fleet, supervisor)
+                           seed, connect, fleet, supervisor, lease_s)
     raise typer.Exit(run_leader(sc, grid, net, mode, standby=standby))
 
 
@@ -74,7 +79,7 @@ def agent(ctx: typer.Context, connect: ConnectOpt,
           id: Annotated[int, typer.Option("--id", min=1, help="This UGV's id (1-based).")],
           scenario: ScenarioOpt = "scenario1", agents: AgentsOpt = None,
           fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep, seed: SeedOpt = None,
-          supervisor: SupervisorOpt = None,
+          supervisor: SupervisorOpt = None, lease_s: LeaseOpt = 1.0,
           checkpoint: Annotated[Path | None, typer.Option(
               help="Write the estimate here (atomically) every timeouts.checkpoint_every_ticks."
           )] = None,
@@ -84,7 +89,8 @@ def agent(ctx: typer.Context, connect: ConnectOpt,
     """One UGV: its own MCL, neighbour detection, formation law and VFH* safety layer."""
     from dfcoa_net.agents.process import run_agent
 
-    sc, grid, net = _setup(ctx, "agent", id, scenario, agents, seed, connect, fleet, supervisor)
+    sc, grid, net = _setup(ctx, "agent", id, scenario, agents, seed, connect, fleet, supervisor,
+                           lease_s)
     if id > sc.formation.n_agents:
         raise fail(f"--id {id}: the fleet has {sc.formation.n_agents} agents")
     if resume and checkpoint is None:
@@ -97,7 +103,7 @@ def record(ctx: typer.Context, connect: ConnectOpt,
            out: Annotated[Path, typer.Option(help="Run directory to write.")],
            scenario: ScenarioOpt = "scenario1", agents: AgentsOpt = None,
            fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep, seed: SeedOpt = None,
-           supervisor: SupervisorOpt = None,
+           supervisor: SupervisorOpt = None, lease_s: LeaseOpt = 1.0,
            plots: Annotated[bool, typer.Option(help="Write plots/*.png.")] = True,
            resume: Annotated[bool, typer.Option(
                help="A restarted recorder: write the next run.N.mcap segment.")] = False,
@@ -106,7 +112,7 @@ def record(ctx: typer.Context, connect: ConnectOpt,
     from dfcoa_net.recorder.process import run_recorder
 
     sc, grid, net = _setup(ctx, "recorder", 0, scenario, agents, seed, connect, fleet,
-                           supervisor)
+                           supervisor, lease_s)
     raise typer.Exit(run_recorder(sc, grid, net, out, mode, plots=plots, resume=resume))
 
 
@@ -117,7 +123,7 @@ def router(
                                               "tcp/127.0.0.1:7447 (repeatable).")],
     connect: Annotated[list[str] | None, typer.Option(
         help="Another host's router to link to (repeatable).")] = None,
-    lease_s: Annotated[float, typer.Option(min=0.2, help="Zenoh lease in seconds.")] = 1.0,
+    lease_s: LeaseOpt = 1.0,
 ) -> None:
     """Run this host's Zenoh router (router mode of the Python library) until Ctrl-C."""
     from dfcoa_net.router.process import run_router

@@ -40,7 +40,7 @@ from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.ops.fault_runner import FaultRunner
 from dfcoa_net.ops.procs import Proc, ProcessGroup, free_port
 from dfcoa_net.ops.request import RunRequest
-from dfcoa_net.recorder.process import EXIT_DISK_FULL
+from dfcoa_net.rundir.files import EXIT_DISK_FULL
 
 # a role's liveliness token (role, id) per process name (a router's is outside the fleet)
 _TOKENS = {"recorder": ("recorder", "0"), "leader": ("leader", "primary"),
@@ -108,7 +108,9 @@ class Supervisor:
         self.endpoint = req.connect or f"tcp/127.0.0.1:{free_port()}"
         self.faults = FaultRunner(list(self.sc.faults), self.endpoint, self.sc.dt_s, self.group,
                                   lambda name: self.start(name, resume=True), echo, self.sc.seed)
-        self.net = NetworkConfig(fleet=req.fleet, connect=[self.endpoint])
+        net = NetworkConfig(fleet=req.fleet, connect=[self.endpoint])
+        lease_s = net.lockstep_lease_s if req.mode == Mode.lockstep else net.lease_s
+        self.net = net.model_copy(update={"lease_s": lease_s})
         # this supervisor's token id: its children leave with it (unique across hosts)
         self.ident = re.sub(r"[^A-Za-z0-9_-]", "-", f"{socket.gethostname()}-{os.getpid()}")[-64:]
         self.result = FleetResult(1, self.group, time.time())
@@ -116,11 +118,12 @@ class Supervisor:
 
     # ------------------------------------------------------------------ processes
     def args_for(self, name: str, resume: bool) -> list[str]:
+        lease = ["--lease-s", f"{self.net.lease_s:g}"]
         if name == "router":
-            return ["router", "--listen", self.endpoint]
+            return ["router", "--listen", self.endpoint, *lease]
         common = ["--connect", self.faults.endpoint_for(name), "--fleet", self.req.fleet,
                   "--scenario", str(self.req.scenario_file), "--mode", self.req.mode.value,
-                  "--supervisor", self.ident]
+                  "--supervisor", self.ident, *lease]
         if name == "recorder":
             return ["record", *common, "--out", str(self.req.run_dir),
                     *(["--resume"] if resume else [])]

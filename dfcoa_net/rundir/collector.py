@@ -82,6 +82,12 @@ class Collector:
             store[key] = msg
             return None
 
+    def next_segment(self) -> None:
+        """A restarted recorder's file follows: its clock picks up where that recorder joined,
+        so the clock's reference starts over (as it did for that recorder, live)."""
+        with self.lock:
+            self.clock = -1
+
     def complete(self) -> bool:
         """The world's last word is here and every tick up to it, from the first this
         collector holds (a restarted recorder's first), is held."""
@@ -141,7 +147,9 @@ def recording_from_mcap(paths: list[Path], scenario: Scenario,
     setup = fleet_setup(scenario, grid)
     limits = messages.Limits.of(scenario)
     col, bad, live, run_mode = Collector(setup.n_agents, scenario.n_ticks), 0, 0, "lockstep"
-    for path in paths:
+    for i, path in enumerate(paths):
+        if i:
+            col.next_segment()
         meta = read_metadata(path)
         run_mode = meta.get("dfcoa.run", {}).get("mode", run_mode)
         live += int(meta.get("dfcoa.recorder", {}).get("invalid_messages", 0))

@@ -22,6 +22,10 @@ import tomli_w
 from dfcoa_net.config import Scenario
 from dfcoa_net.recording import Recording
 
+# the exit code of a process that stopped because the run directory's disk is full (the
+# recorder); its supervisor then stops the mission with "disk full at <path>"
+EXIT_DISK_FULL = 5
+
 
 def default_run_dir(scenario_name: str, root: str | Path = "runs") -> Path:
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")

@@ -345,9 +345,9 @@ def test_forged_truth_frames_make_the_verdict_fail(tmp_path):
                 sent = 0
                 while up.poll() is None and sent < 400:
                     k = ticks[-1] + 1
-                    pub.put(messages.encode(TruthFrame(
-                        k, k * 0.1, np.full((4, 3), 30.0), np.zeros((4, 2)), np.ones(4, bool),
-                        [])))
+                    poses = np.array([[30.0, 30.0, 0.0]] * 4)  # everyone at the goal, at ease
+                    pub.put(messages.encode(TruthFrame(k, k * 0.1, poses, np.zeros((4, 2)),
+                                                       np.ones(4, bool), [])))
                     sent += 1
                     time.sleep(0.005)
             out, _ = up.communicate(timeout=600)

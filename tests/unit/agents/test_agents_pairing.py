@@ -42,7 +42,7 @@ def test_realtime_uses_the_newest_vl():
     out = p.add_sensors(frame(0))  # no VL yet: answered at once (the agent brakes: no_leader)
     assert len(out) == 1 and out[0][0].tick == 0 and out[0][1] is None
     p = Pairing(lockstep=False)
-    p.add_sensors(frame(2))
+    p.add_sensors(frame(6))
     p.add_vl(vl(3))
     p.add_vl(vl(7))
     out = p.add_sensors(frame(8))
@@ -62,7 +62,7 @@ def test_a_far_future_message_is_refused_and_locks_nothing_out():
     assert p.add_vl(vl(10**12)) is None  # no VL is that far ahead of any frame
     assert p.add_vl(vl(0)) == [] and p.add_vl(vl(1)) == []
     assert [(f.tick, v.tick) for f, v in p.add_sensors(frame(0))] == [(0, 0)]
-    assert p.add_sensors(frame(10**12)) is None  # nor a frame that far ahead of the VL
+    assert p.add_sensors(frame(10**12)) is None  # nor a frame that far ahead of the last
     assert p.add_sensors(frame(900)) is None  # nor past the mission's last tick
     assert [(f.tick, v.tick) for f, v in p.add_sensors(frame(1))] == [(1, 1)]
     assert p.add_vl(vl(7)) is None  # 6 ahead of the newest frame, horizon 5
@@ -76,3 +76,11 @@ def test_a_restarted_agent_starts_from_its_first_frame_whatever_its_tick():
     assert [(f.tick, v) for f, v in out] == [(300, None)]
     assert p.add_vl(vl(301)) == []
     assert [(f.tick, v.tick) for f, v in p.add_sensors(frame(301))] == [(301, 301)]
+
+
+def test_frames_go_on_while_the_leader_is_silent():
+    p = Pairing(lockstep=False, horizon=5, n_ticks=900)
+    p.add_sensors(frame(0))
+    p.add_vl(vl(1))
+    for k in range(2, 40):  # the leader is cut off: every frame is still answered (no_leader)
+        assert [(f.tick, v.tick) for f, v in p.add_sensors(frame(k))] == [(k, 1)]

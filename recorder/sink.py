@@ -1,0 +1,63 @@
+"""Where the recorder writes: the run's MCAP file and the disk it is on (docs/design.md section 9).
+
+Writes until the disk is full, then stops: a reserve file keeps room for finishing the files,
+free space is watched, and a write that fails for lack of space is the end of writing, not a
+crash; ``close`` frees the reserve where needed and finishes the MCAP file.
+"""
+
+from __future__ import annotations
+
+import errno
+import shutil
+import threading
+import time
+from pathlib import Path
+
+from dfcoa_net.rundir.mcap_log import McapLog
+
+FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+class Sink:
+    """The MCAP file and the disk it is on: writes until the disk is full, then stops."""
+
+    def __init__(self, run_dir: Path, segment: Path, reserve_mb: float):
+        self.lock = threading.Lock()
+        self.run_dir, self.closed, self.full = run_dir, False, False
+        self.reserve = run_dir / ".disk-reserve"
+        self.reserve_bytes = int(reserve_mb * 1e6)
+        with open(self.reserve, "wb") as fh:  # room to finish the files when the disk fills
+            fh.write(b"\0" * self.reserve_bytes)
+        self.log = McapLog(segment)
+
+    def write(self, key: str, kind: str, payload: bytes) -> None:
+        with self.lock:
+            if self.closed or self.full:
+                return
+            try:
+                self.log.write(key, kind, payload, time.time_ns())
+            except OSError as exc:
+                if exc.errno not in FULL:
+                    raise
+                self.full = True
+
+    def low_on_space(self) -> bool:
+        """Free space below the reserve: stop before a write fails."""
+        try:
+            if shutil.disk_usage(self.run_dir).free < self.reserve_bytes // 2:
+                with self.lock:
+                    self.full = True
+        except OSError:
+            pass
+        return self.full
+
+    def close(self, metadata: dict) -> None:
+        with self.lock:
+            self.closed = True
+            if self.full:
+                self.reserve.unlink(missing_ok=True)
+            try:
+                self.log.metadata("dfcoa.recorder", metadata)
+            finally:
+                self.log.close()
+        self.reserve.unlink(missing_ok=True)
