@@ -45,24 +45,29 @@ def format_validation_error(source: str, err: ValidationError, top: str = "(top 
     return "\n".join(lines)
 
 
-def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
-    """Read and validate a scenario TOML; returns the model and the file's directory.
-
-    Raises ``ConfigError`` naming the file, the field and the reason.
-    """
-    p = Path(path)
+def _read_toml(p: Path) -> dict:
+    """A TOML file's table; every way it can fail is one ``ConfigError`` line."""
     try:
-        raw = tomllib.loads(p.read_text())
+        return tomllib.loads(p.read_text())
     except FileNotFoundError as exc:
         raise ConfigError(f"{p}: file not found") from exc
     except IsADirectoryError as exc:
-        raise ConfigError(f"{p}: is a directory, not a scenario file") from exc
+        raise ConfigError(f"{p}: is a directory, not a TOML file") from exc
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read ({exc.strerror})") from exc
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{p}: not a text file (not UTF-8 at byte {exc.start})") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML ({exc})") from exc
+
+
+def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
+    """Read and validate a scenario TOML; returns the model and the file's directory.
+
+    Raises ``ConfigError`` naming the file, the field and the reason.
+    """
+    p = Path(path)
+    raw = _read_toml(p)
     raw.setdefault("name", p.stem)
     try:
         sc = Scenario.model_validate(raw)
@@ -75,7 +80,7 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
 
 
 def bundled_experiments() -> dict[str, Path]:
-    """The sweeps shipped in ``configs/experiments/`` (issue 4's figures), by name."""
+    """The sweeps shipped in ``configs/experiments/`` (docs/results.md's figures), by name."""
     from importlib import resources
 
     root = Path(str(resources.files("dfcoa_net.configs"))) / "experiments"
@@ -85,16 +90,7 @@ def bundled_experiments() -> dict[str, Path]:
 def load_experiment(path: str | Path) -> ExperimentConfig:
     """Read and validate an experiment TOML; ``ConfigError`` names the file, field, reason."""
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{p}: file not found") from exc
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read ({exc.strerror})") from exc
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{p}: not a text file (not UTF-8 at byte {exc.start})") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML ({exc})") from exc
+    data = _read_toml(p)
     try:
         return ExperimentConfig.model_validate(data)
     except ValidationError as exc:

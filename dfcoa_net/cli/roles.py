@@ -3,8 +3,11 @@ another host). Each loads the run's scenario, joins the fleet and runs its role'
 
 from __future__ import annotations
 
+import logging
+import os
+import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, NoReturn
 
 import typer
 from pydantic import ValidationError
@@ -34,6 +37,17 @@ SupervisorOpt = Annotated[str | None, typer.Option(
     "supervisor's token has gone).")]
 
 
+def _exit(rc: int) -> NoReturn:
+    """End a role's process now that its shell has closed its session (or given up after
+    ``close_timeout_s``): zenoh-python's threads can otherwise hang the interpreter's own exit,
+    which left an agent running 30 s after its supervisor was SIGKILLed. Everything the role
+    writes is closed by then; only the standard streams need flushing."""
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)
+
+
 def _setup(ctx: typer.Context, role: str, ident, scenario: str, agents: int | None,
            seed: int | None, connect: list[str], fleet: str, supervisor: str | None,
            lease_s: float):
@@ -56,7 +70,7 @@ def world(ctx: typer.Context, connect: ConnectOpt, scenario: ScenarioOpt = "scen
 
     sc, grid, net = _setup(ctx, "world", 0, scenario, agents, seed, connect, fleet, supervisor,
                            lease_s)
-    raise typer.Exit(run_world(sc, grid, net, mode, speed))
+    _exit(run_world(sc, grid, net, mode, speed))
 
 
 @app.command()
@@ -71,7 +85,7 @@ def leader(ctx: typer.Context, connect: ConnectOpt, scenario: ScenarioOpt = "sce
 
     sc, grid, net = _setup(ctx, "leader", "standby" if standby else "primary", scenario, agents,
                            seed, connect, fleet, supervisor, lease_s)
-    raise typer.Exit(run_leader(sc, grid, net, mode, standby=standby))
+    _exit(run_leader(sc, grid, net, mode, standby=standby))
 
 
 @app.command()
@@ -95,7 +109,7 @@ def agent(ctx: typer.Context, connect: ConnectOpt,
         raise fail(f"--id {id}: the fleet has {sc.formation.n_agents} agents")
     if resume and checkpoint is None:
         raise fail("--resume needs --checkpoint FILE")
-    raise typer.Exit(run_agent(id, sc, grid, net, mode, checkpoint=checkpoint, resume=resume))
+    _exit(run_agent(id, sc, grid, net, mode, checkpoint=checkpoint, resume=resume))
 
 
 @app.command()
@@ -113,7 +127,7 @@ def record(ctx: typer.Context, connect: ConnectOpt,
 
     sc, grid, net = _setup(ctx, "recorder", 0, scenario, agents, seed, connect, fleet,
                            supervisor, lease_s)
-    raise typer.Exit(run_recorder(sc, grid, net, out, mode, plots=plots, resume=resume))
+    _exit(run_recorder(sc, grid, net, out, mode, plots=plots, resume=resume))
 
 
 @app.command()
@@ -131,6 +145,6 @@ def router(
     setup_logging(log_config(ctx), "router", 0)
     try:
         net = NetworkConfig(listen=listen, connect=connect or [], lease_s=lease_s)
-        raise typer.Exit(run_router(net))
+        _exit(run_router(net))
     except (ValidationError, ValueError) as exc:
         raise fail(str(exc)) from exc
