@@ -102,7 +102,6 @@ class Supervisor:
         self.sc = req.scenario
         self.policy = self.sc.supervisor
         self.group = ProcessGroup(req.run_dir, req.log)
-        self.watch = _Watch(self.sc.n_ticks, NetworkConfig().tick_horizon)
         self.shell: ProcessShell | None = None
         self.world: Proc | None = None
         self.endpoint = req.connect or f"tcp/127.0.0.1:{free_port()}"
@@ -111,6 +110,7 @@ class Supervisor:
         net = NetworkConfig(fleet=req.fleet, connect=[self.endpoint])
         lease_s = net.lockstep_lease_s if req.mode == Mode.lockstep else net.lease_s
         self.net = net.model_copy(update={"lease_s": lease_s})
+        self.watch = _Watch(self.sc.n_ticks, self.net.tick_horizon)
         # this supervisor's token id: its children leave with it (unique across hosts)
         self.ident = re.sub(r"[^A-Za-z0-9_-]", "-", f"{socket.gethostname()}-{os.getpid()}")[-64:]
         self.result = FleetResult(1, self.group, time.time())

@@ -123,7 +123,10 @@ def tmpfs(tmp_path):
         return d
 
     if os.geteuid() != 0:
-        pytest.skip("mounting a tmpfs needs root")
+        # CI runs as root: there, a missing privilege is a failure, never a quiet skip
+        if os.environ.get("CI"):
+            pytest.fail("mounting a tmpfs needs root, and CI runs as root")
+        pytest.skip("mounting a tmpfs needs root (a developer's non-root machine)")
     try:
         yield mount
     finally:
@@ -236,6 +239,7 @@ def _run_and_kill(tmp_path, name: str, victim: str, *extra: str, **over):
     up = _popen("up", "--scenario", str(_policy_scenario(tmp_path, **over)), "--mode",
                 "realtime", "--speed", "3", "--out", str(out), "--fleet", name, *extra,
                 cwd=tmp_path)
+    seen = text = ""
     try:
         seen = _read_until(up, "world (pid")
         pid = _pids(seen)[victim]
@@ -244,7 +248,7 @@ def _run_and_kill(tmp_path, name: str, victim: str, *extra: str, **over):
         os.kill(pid, signal.SIGKILL)
         text, _ = up.communicate(timeout=600)
     finally:
-        text = seen + (text if "text" in locals() and text else "") + _stop(up)
+        text = seen + (text or "") + _stop(up)
     return up.returncode, " ".join(text.split()), out
 
 
@@ -303,6 +307,7 @@ def test_agents_gone_is_not_a_success(tmp_path):
                    str(tmp_path / "host1"), cwd=tmp_path)
     host2 = _popen("up", *common, "--only", "agents:1-4", "--out", str(tmp_path / "host2"),
                    cwd=tmp_path)
+    text = ""
     try:
         assert wait_for(lambda: ticking(tmp_path / "host1"), 180)
         time.sleep(1.0)
@@ -310,7 +315,7 @@ def test_agents_gone_is_not_a_success(tmp_path):
         text, _ = host1.communicate(timeout=600)
     finally:
         _stop(host2)
-        text = _stop(host1) if host1.poll() is None else (text if "text" in locals() else "")
+        text = (text or "") + _stop(host1)
         router.stop()
     m = json.loads((tmp_path / "host1" / "metrics.json").read_text())
     assert host1.returncode == 1 and not m["verdict"]["ok"], text[-2000:]

@@ -105,7 +105,8 @@ def test_out_is_a_file_or_under_one(tmp_path):
     assert f.read_text() == "x"
 
 
-@pytest.mark.skipif(os.geteuid() != 0, reason="mounting a read-only tmpfs needs root")
+@pytest.mark.skipif(os.geteuid() != 0 and not os.environ.get("CI"),
+                    reason="mounting a read-only tmpfs needs root (CI runs as root)")
 def test_out_on_a_read_only_filesystem(tmp_path):
     ro = tmp_path / "ro"
     ro.mkdir()
