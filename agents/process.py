@@ -71,6 +71,7 @@ class _Answerer:
             self.core = make_agent(self.setup, self.agent_id, self.field, pose=pose, cov=cov)
             self.saved = None
         cmd, status = self.core.step(frame, vl)
+        self.sh.record_ms("compute", cmd.compute_s * 1e3)
         if self.extra_seq:
             cmd = Command(cmd.agent_id, cmd.tick, cmd.seq + self.extra_seq, cmd.v_mps,
                           cmd.w_radps, cmd.compute_s)
@@ -111,8 +112,13 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, net: Netwo
             except ckpt.CheckpointError as exc:
                 sh.log.warning("%s; starting from the initial pose", exc)
         ans = _Answerer(sh, agent_id, setup, field, saved, checkpoint, lockstep)
-        sh.subscribe("vl_state", keys.vl_state(sh.fleet),
-                     lambda _k, vl: ans.offer(ans.pairing.add_vl, vl, "vl_state"))
+
+        def on_vl(_key: str, vl) -> None:
+            if vl.due_s > 0:  # VL(k) here, from when tick k was due (one host's Unix clock)
+                sh.record_ms("vl_receipt", (time.time() - vl.due_s) * 1e3)
+            ans.offer(ans.pairing.add_vl, vl, "vl_state")
+
+        sh.subscribe("vl_state", keys.vl_state(sh.fleet), on_vl)
         sh.subscribe("sensors", keys.sensors(sh.fleet, agent_id),
                      lambda _k, f: ans.offer(ans.pairing.add_sensors, f, "sensors"),
                      agent_id=agent_id)

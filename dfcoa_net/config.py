@@ -164,6 +164,24 @@ class LeaderConfig(Strict):
     plan_inflation_m: NonNegFloat = 1.3
     plan_resolution_m: PosFloat = 0.1
     planner: PlannerConfig = PlannerConfig()
+    # a patrol (docs/design.md section 12): from ``start`` through these points, each leg
+    # planned with improved A*; ``loop``: then round the cycle again, forever (no goal)
+    waypoints: list[tuple[Finite, Finite]] = []
+    loop: bool = False
+    # the map's bundled patrol cycle, used by ``dfcoa-net soak`` when ``waypoints`` is empty
+    patrol: list[tuple[Finite, Finite]] = []
+    # a looping patrol turns gently: a slot d = 1.4 m from the VL moves at v (1 + d / R), which
+    # the agents' 0.6 m/s reach only for R >= d, i.e. omega <= v / d ~ 0.2 rad/s at 0.3 m/s.
+    # Measured on scenario 1's patrol (in-process, 700 s): 1.5 rad/s and 0.9 m gave 90 %
+    # stability, 0.2 rad/s and 1.5 m 100 % (docs/design.md section 12)
+    patrol_lookahead_m: PosFloat = 1.5
+    patrol_max_angular_speed_radps: PosFloat = 0.2
+
+    @model_validator(mode="after")
+    def _loop_needs_points(self) -> LeaderConfig:
+        if self.loop and len(self.waypoints) < 2:
+            raise ValueError("leader.loop needs at least 2 leader.waypoints (the cycle)")
+        return self
 
 
 # --------------------------------------------------------------------------- agent
@@ -349,13 +367,55 @@ class SupervisorConfig(Strict):
 
     restart: Literal["never", "on-failure"] = "never"
     restart_backoff_s: PosFloat = 1.0
-    restart_max: Annotated[int, Field(ge=0, le=100)] = 3
+    restart_max: Annotated[int, Field(ge=0, le=10_000)] = 3
+    # a process that ran this long before it died counts as failing for the first time again
+    # (its backoff starts over): a soak's restarts hours apart are not one crash loop
+    restart_reset_s: PosFloat = 300.0
     # what one process of the fleet needs (measured by ``bench up``: about 200 MB RSS each), so
     # that a fleet too large for this machine is refused before it starts (``up --force``)
     memory_per_process_mb: PosFloat = 220.0
     # kept free on the run directory's filesystem for finishing a recording cut short by a full
     # disk (the MCAP footer, metrics.json, report.md)
     disk_reserve_mb: PosFloat = 4.0
+
+
+class ChaosConfig(Strict):
+    """``dfcoa-net soak --chaos``: a seeded random schedule of the existing faults (design
+    section 12), about ``rate_per_h`` of them, none before ``first_at_s``, at least
+    ``min_gap_s`` apart; ``kinds`` from kill, freeze, restart, delay, partition, leader-kill."""
+
+    enabled: bool = False
+    rate_per_h: Annotated[float, Field(gt=0, le=3600)] = 6.0
+    seed: Annotated[int, Field(ge=0)] = 1
+    kinds: Annotated[list[Literal["kill", "freeze", "restart", "delay", "partition",
+                                  "leader-kill"]], Field(min_length=1)] = [
+        "kill", "freeze", "restart", "delay", "partition", "leader-kill"]
+    first_at_s: NonNegFloat = 120.0
+    min_gap_s: PosFloat = 90.0
+    freeze_s: tuple[PosFloat, PosFloat] = (2.0, 5.0)
+    restart_gap_s: PosFloat = 3.0
+    delay_ms: tuple[PosFloat, PosFloat] = (100.0, 300.0)
+    delay_s: tuple[PosFloat, PosFloat] = (10.0, 30.0)
+    partition_s: tuple[PosFloat, PosFloat] = (2.0, 5.0)
+
+
+class SoakConfig(Strict):
+    """A soak (``dfcoa-net soak``, docs/design.md section 12): its intervals, segments and the
+    verdict's criteria (every one a user may change)."""
+
+    interval_s: Annotated[float, Field(ge=0.5, le=3600)] = 10.0  # latency intervals (.hlog)
+    resources_every_s: Annotated[float, Field(ge=0.2, le=3600)] = 5.0  # psutil samples
+    warmup_s: NonNegFloat = 300.0  # excluded from the RSS slopes and the latency baseline
+    segment_s: PosFloat = 600.0  # a new MCAP segment this often ...
+    segment_mb: PosFloat = 256.0  # ... or at this size
+    keep_segments: Annotated[int, Field(ge=1)] | None = None  # the newest N (None: all)
+    recovery_s: NonNegFloat = 30.0  # after a fault's window: the fleet's time to recover
+    lap_max_s: PosFloat = 1800.0  # a lap longer than this is closed as unfinished
+    p99_factor: Annotated[float, Field(ge=1.0)] = 2.0  # interval p99 <= this x the baseline
+    rss_slope_mb_per_h: NonNegFloat = 1.0  # per process, after warm-up
+    min_stability_pct: Annotated[float, Field(ge=0, le=100)] = 99.0  # per lap, fault-free ticks
+    max_lost: Annotated[int, Field(ge=0)] = 0  # messages lost on reliable topics outside faults
+    chaos: ChaosConfig = ChaosConfig()
 
 
 class MetricsConfig(Strict):
@@ -403,6 +463,8 @@ class NetworkConfig(Strict):
     # stops when it has been gone this long (the parent-death signal is the fast path)
     supervisor: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")] | None = None
     supervisor_gone_s: PosFloat = 10.0
+    # every process publishes its latency histograms and sequence counts this often
+    telemetry_interval_s: Annotated[float, Field(ge=0.5, le=3600)] = 10.0
 
 
 class LogConfig(Strict):
@@ -444,6 +506,7 @@ class Scenario(Strict):
     disturbances: list[DisturbanceConfig] = []
     faults: list[FaultConfig] = []
     supervisor: SupervisorConfig = SupervisorConfig()
+    soak: SoakConfig = SoakConfig()
 
     @property
     def n_ticks(self) -> int:

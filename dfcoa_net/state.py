@@ -58,6 +58,10 @@ TWIST = Array(F8, (2,), Finite("max_abs_rate"))  # also wheel speeds
 class Clock:
     tick: int = wire(TICK)
     sim_time_s: float = wire(SECONDS)
+    # Unix time this tick was due (realtime: its slot on the world's schedule; lockstep: when
+    # it started). Latencies are measured from here, not from when the tick actually ran, so a
+    # stalled world shows as the latencies it caused (coordinated omission, design section 12)
+    due_s: float = wire(SECONDS, default=0.0)
 
 
 @message("vl_state")
@@ -70,7 +74,9 @@ class VLState:
     pose: np.ndarray = wire(POSE)
     twist: np.ndarray = wire(TWIST)
     goal_reached: bool = wire(Bool())
-    progress: float = wire(Float(0, 1))  # along the plan
+    progress: float = wire(Float(0, 1))  # along the plan (a patrol: along this lap)
+    lap: int = wire(Int(), default=0)  # a patrol's lap: 0 the lead-in, then 1, 2, ... round
+    due_s: float = wire(SECONDS, default=0.0)  # the clock's ``due_s`` of this tick (0: none)
 
 
 @message("vl_plan")
@@ -208,6 +214,38 @@ class MissionEnd:
     truth_digest: str = wire(Text(32), default="")
 
 
+@message("hdr")
+@dataclass(frozen=True)
+class LatencyInterval:
+    """One process's histogram of one latency over one interval (``telemetry/<source>/hdr``):
+    HdrHistogram's compressed encoding (values in microseconds), as one line of an
+    HdrHistogram interval log holds it (docs/design.md section 12)."""
+
+    source: str = wire(Word())  # the process: agent3, world, leader, recorder
+    metric: str = wire(Word())  # control_loop, vl_receipt, compute, tick, clock_lateness
+    start_s: float = wire(SECONDS)  # Unix time, the interval's start
+    end_s: float = wire(SECONDS)
+    count: int = wire(Int())
+    histogram: str = wire(Text(65_536))  # base64 "HISTF..." payload
+
+
+# (topic, publisher, reliable, received, gaps, duplicates, reordered)
+SEQ_ROW = (Word(), Word(), Bool(), Int(), Int(), Int(), Int())
+
+
+@message("seqs")
+@dataclass(frozen=True)
+class SeqCounts:
+    """What one receiver counted over one interval (``telemetry/<source>/seqs``), per topic
+    and publisher incarnation: messages received, sequence numbers missing (lost), seen twice,
+    and come out of order; ``reliable``: the publisher delivers reliably, so a gap is a loss."""
+
+    source: str = wire(Word())
+    start_s: float = wire(SECONDS)
+    end_s: float = wire(SECONDS)
+    rows: list[tuple[str, str, bool, int, int, int, int]] = wire(Rows(SEQ_ROW, 1024))
+
+
 # every wire message, in the order of ``messages.KINDS``
 MESSAGE_TYPES = (Clock, VLState, Plan, SensorFrame, Command, AgentStatus, TruthFrame, Event,
-                 MissionEnd)
+                 MissionEnd, LatencyInterval, SeqCounts)

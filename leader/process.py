@@ -79,7 +79,7 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
             if target < next_tick:
                 continue  # an old or repeated clock: its VL state was already published
             while next_tick <= target:
-                state = vl.step(next_tick)
+                state = vl.step(next_tick, clock.due_s)
                 next_tick += 1
                 if state.tick >= clock.tick:  # catching up: only states not yet overdue
                     state_pub.put(messages.encode(state))

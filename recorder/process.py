@@ -19,6 +19,11 @@ reserve, finishes the MCAP and the metrics from what it holds, says "disk full a
 exits with ``EXIT_DISK_FULL`` (the supervisor then stops the mission). Started with ``--resume``
 (after a restart) it writes the next segment, ``run.N.mcap``, records the gap as an event, and
 builds the run's figures from every segment.
+
+``--soak`` (docs/design.md section 12): nothing is kept per tick. The recording goes into
+segments ``run-NNNN.mcap`` (a new one every ``soak.segment_s`` or ``soak.segment_mb``, the
+oldest deleted beyond ``soak.keep_segments``), and ``SoakFiles`` appends the latency log, the
+message counts, the events and each lap's figures as they come.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ from dfcoa_net.net import keys, messages
 from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.net.validate import DecodeError
 from dfcoa_net.recorder.sink import FULL, Sink
+from dfcoa_net.recorder.soak import SoakFiles
 from dfcoa_net.recording import Recording
 from dfcoa_net.rundir.collector import Collector, kind_of, mcap_segments, recording_from_mcap
 from dfcoa_net.rundir.files import EXIT_DISK_FULL, save_recording
@@ -40,28 +46,49 @@ from dfcoa_net.rundir.outputs import write_outputs
 from dfcoa_net.state import Event
 
 
+def _decode(sh: ProcessShell, key: str, payload: bytes) -> tuple[str, object] | None:
+    """(kind, message) of a payload on one of the fleet's keys; None (counted) otherwise."""
+    kind = kind_of(key, sh.fleet)
+    if kind is None:
+        return None
+    try:
+        return kind, messages.decode(kind, payload, sh.limits)
+    except DecodeError as exc:
+        sh.drops.note(exc)
+        return None
+
+
+def _record(sh: ProcessShell, sink: Sink, every_second=lambda: None) -> None:
+    """Until the mission is over, or the disk is full (checked every second)."""
+    next_check = 0.0
+    while sh.running(0.2):
+        if time.monotonic() >= next_check:
+            next_check = time.monotonic() + 1.0
+            if sink.low_on_space():
+                return
+            every_second()
+
+
 def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, run_dir: Path,
-                 mode: Mode = Mode.lockstep, plots: bool = True, resume: bool = False) -> int:
+                 mode: Mode = Mode.lockstep, plots: bool = True, resume: bool = False,
+                 soak: bool = False) -> int:
+    if soak:
+        return _run_soak(scenario, grid, net, run_dir, mode)
     setup = fleet_setup(scenario, grid)
     col = Collector(setup.n_agents, scenario.n_ticks, net.tick_horizon)
     run_dir.mkdir(parents=True, exist_ok=True)
     earlier = mcap_segments(run_dir) if resume else []
     segment = run_dir / (f"run.{len(earlier)}.mcap" if earlier else "run.mcap")
     sink = Sink(run_dir, segment, scenario.supervisor.disk_reserve_mb)
-    sink.log.metadata("dfcoa.run", {"mode": mode.value, "scenario": scenario.name,
-                                    "agents": setup.n_agents, "seed": scenario.seed})
+    sink.describe("dfcoa.run", {"mode": mode.value, "scenario": scenario.name,
+                                "agents": setup.n_agents, "seed": scenario.seed})
     with ProcessShell("recorder", 0, net, messages.Limits.of(scenario)) as sh:
         gap = [bool(earlier)]  # a restarted recorder records where its record resumes
 
         def on_any(key: str, payload: bytes) -> None:
-            kind = kind_of(key, sh.fleet)
-            if kind is None:
+            if (got := _decode(sh, key, payload)) is None:
                 return
-            try:
-                msg = messages.decode(kind, payload, sh.limits)
-            except DecodeError as exc:
-                sh.drops.note(exc)
-                return
+            kind, msg = got
             if kind not in Collector.KINDS:
                 sink.write(key, kind, payload)
                 return
@@ -80,16 +107,12 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
         sh.subscribe_raw(keys.everything(sh.fleet), on_any)
         sh.leave_with_world()  # the world finished (or died): the mission is over
         sh.ready()
-        next_check = 0.0
-        while sh.running(0.2):
-            if time.monotonic() >= next_check:
-                next_check = time.monotonic() + 1.0
-                if sink.low_on_space():
-                    break
+        _record(sh, sink)
         if sh.world_ended.is_set() and not sink.full:
             end = time.monotonic() + net.drain_grace_s
             while not col.complete() and time.monotonic() < end and not sink.full:
                 time.sleep(0.05)
+        sh.flush_telemetry()
         sh.fs.close()  # no message may arrive while the file closes
         sink.close({"invalid_messages": sh.drops.total})
     if sink.full:
@@ -117,3 +140,41 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
         sh.log.error("disk full at %s: arrays.npz not written (run.mcap has it all)", run_dir)
     return EXIT_DISK_FULL if sink.full else 0
 
+
+
+def _run_soak(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, run_dir: Path,
+              mode: Mode) -> int:
+    setup = fleet_setup(scenario, grid)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    files = SoakFiles(run_dir, scenario, grid, setup.offsets, setup.plan)
+    first, _ = files.next_segment()
+    sink = Sink(run_dir, first, scenario.supervisor.disk_reserve_mb)
+    sink.describe("dfcoa.run", {"mode": mode.value, "scenario": scenario.name,
+                                "agents": setup.n_agents, "seed": scenario.seed, "soak": True})
+    with ProcessShell("recorder", 0, net, messages.Limits.of(scenario)) as sh:
+
+        def on_any(key: str, payload: bytes) -> None:
+            if (got := _decode(sh, key, payload)) is not None:
+                sink.write(key, got[0], payload)
+                files.on(*got)
+
+        sh.subscribe_raw(keys.everything(sh.fleet), on_any)
+        sh.leave_with_world()
+        sh.ready()
+
+        def rotate() -> None:
+            if files.segment_due(sink.opened_at, sink.size_bytes()):
+                sink.rotate(*files.next_segment())
+
+        _record(sh, sink, every_second=rotate)
+        if sh.world_ended.is_set() and not sink.full:
+            time.sleep(min(2.0, net.drain_grace_s))  # the last telemetry and laps arrive
+        sh.flush_telemetry()
+        sh.fs.close()
+        sink.close({"invalid_messages": sh.drops.total})
+        files.close()
+    if sink.full:
+        sh.log.error("disk full at %s: the recording stopped", run_dir)
+        return EXIT_DISK_FULL
+    sh.log.info("soak record: %d laps, segments up to %s", files.laps_closed, sink.segment.name)
+    return 0

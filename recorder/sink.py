@@ -2,7 +2,9 @@
 
 Writes until the disk is full, then stops: a reserve file keeps room for finishing the files,
 free space is watched, and a write that fails for lack of space is the end of writing, not a
-crash; ``close`` frees the reserve where needed and finishes the MCAP file.
+crash; ``close`` frees the reserve where needed and finishes the MCAP file. A soak's recording
+is split (``rotate``): each segment is a whole MCAP file, readable alone, and the oldest ones
+beyond ``keep`` are deleted (docs/design.md section 12).
 """
 
 from __future__ import annotations
@@ -29,6 +31,40 @@ class Sink:
         with open(self.reserve, "wb") as fh:  # room to finish the files when the disk fills
             fh.write(b"\0" * self.reserve_bytes)
         self.log = McapLog(segment)
+        self.segment, self.opened_at = segment, time.monotonic()
+        self.metadata: dict[str, dict] = {}  # written into every segment
+
+    def rotate(self, segment: Path, keep: list[Path] | None = None) -> None:
+        """Finish the current segment and go on in ``segment``; delete ``keep``'s overflow
+        (the caller passes the segments to delete)."""
+        with self.lock:
+            if self.closed or self.full:
+                return
+            try:
+                self.log.close()
+                self.log = McapLog(segment)
+                for name, values in self.metadata.items():
+                    self.log.metadata(name, values)
+            except OSError as exc:
+                if exc.errno not in FULL:
+                    raise
+                self.full = True
+                return
+            self.segment, self.opened_at = segment, time.monotonic()
+        for old in keep or ():
+            old.unlink(missing_ok=True)
+
+    def size_bytes(self) -> int:
+        try:
+            return self.segment.stat().st_size
+        except OSError:
+            return 0
+
+    def describe(self, name: str, values: dict) -> None:
+        """Metadata written now and into every later segment."""
+        self.metadata[name] = values
+        with self.lock:
+            self.log.metadata(name, values)
 
     def write(self, key: str, kind: str, payload: bytes) -> None:
         with self.lock:

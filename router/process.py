@@ -17,7 +17,7 @@ from dfcoa_net.net.scaffold import ProcessShell
 def run_router(net: NetworkConfig) -> int:
     if not net.listen:
         raise ValueError("a router needs at least one --listen endpoint")
-    with ProcessShell("router", "0", net, mode="router") as sh:
+    with ProcessShell("router", "0", net, mode="router", telemetry=False) as sh:
         zid = str(sh.fs.session.zid())
         sh.fs.declare_token(keys.router_alive(zid))
         sh.log.info("router %s listening on %s", zid, ", ".join(net.listen))

@@ -32,6 +32,7 @@ class Inbox:
         self.alive: set[tuple[str, str]] = set()
         self.up_at: dict[tuple[str, str], float] = {}  # perf_counter the token came up
         self.tick = 0  # the tick being run: commands for later ticks cannot be genuine
+        self.due_at: dict[int, float] = {}  # perf_counter each recent tick was due
         self.changes: list[tuple[str, str, bool, float]] = []  # presence changes to announce
 
     def on_vl(self, _key: str, vl) -> None:
@@ -56,9 +57,13 @@ class Inbox:
             if not self.sh.fresh("cmd", cmd.agent_id, cmd.tick, cmd.seq, horizon=self.tick,
                                  seq_slack=2):
                 return
+            now = time.perf_counter()
             self.cmds[cmd.agent_id] = cmd
-            self.cmd_arrival[cmd.agent_id] = time.perf_counter()
+            self.cmd_arrival[cmd.agent_id] = now
+            due = self.due_at.get(cmd.tick)
             self.cond.notify_all()
+        if due is not None:  # the control loop: from when tick k was due to cmd(k) here
+            self.sh.record_ms("control_loop", (now - due) * 1e3)
 
     def on_alive(self, role: str, ident: str, up: bool) -> None:
         with self.cond:

@@ -63,6 +63,7 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
         with box.cond:
             box.changes.clear()  # the start-up arrivals are not news
         end = _run(scenario, world, box, pubs, net.lockstep_deadline_s, speed)
+        sh.flush_telemetry()  # its histograms reach the recorder before the mission ends
         pubs["end"].put(messages.encode(end))  # the last word, then the done token
         sh.log.info("end: tick %d (%s), %d collisions, %d deadline misses", end.last_tick,
                     end.reason, end.collisions, end.deadline_misses)
@@ -92,6 +93,7 @@ def _run(scenario: Scenario, world, box: Inbox, pubs: dict, cmd_deadline_s: floa
     applied: dict[int, tuple[int, int]] = {}  # agent id -> (tick, seq) of the last command taken
     box.start_clock()
     t_start = time.perf_counter()
+    wall_start = time.time()  # the same instant on the Unix clock the other processes share
     box.sh.log.info("ticking")
     last = -1  # the last tick run to the end
     for k in range(scenario.n_ticks):
@@ -101,14 +103,21 @@ def _run(scenario: Scenario, world, box: Inbox, pubs: dict, cmd_deadline_s: floa
                 break
         if box.sh.stop.is_set():
             break
+        began = time.perf_counter()
+        # latencies count from when the tick was due, not from when it ran (design 12): a
+        # stalled world shows as the lateness and loop latencies of every tick it delayed
+        due = began if lockstep else t_start + k * dt / speed
+        box.sh.record_ms("clock_lateness", (began - due) * 1e3)
         with box.cond:
             box.tick = k
             up = box.agents_up()
             now = time.perf_counter()
             waited = {i for i in up if box.present(i, now)}  # a token with traffic
             leader = box.leader_present(now)
+            box.due_at[k] = due
+            box.due_at.pop(k - 64, None)  # an answer later than that is no loop any more
         _announce(box, pubs["event"], k, dt)
-        pubs["clock"].put(messages.encode(Clock(k, k * dt)))
+        pubs["clock"].put(messages.encode(Clock(k, k * dt, wall_start + (due - t_start))))
         # sensing overlaps the leader's step: agents pair sensors(k) with VL(k) themselves,
         # and the world needs VL(k) only for its goal flag, so the results are the same
         frames = [f for f in world.sense() if f.agent_id in up]
@@ -155,6 +164,7 @@ def _run(scenario: Scenario, world, box: Inbox, pubs: dict, cmd_deadline_s: floa
         pubs["truth"].put(payload)
         collisions += len(truth.collisions)
         misses_total += misses
+        box.sh.record_ms("tick", (time.perf_counter() - began) * 1e3)
         last = k
         if stop_rule.done_after(k, vl):
             break

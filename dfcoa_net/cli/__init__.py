@@ -11,7 +11,7 @@ import os
 import signal
 import sys
 
-from dfcoa_net.cli import bench, ops, roles, runs  # noqa: F401 - registers the commands
+from dfcoa_net.cli import bench, ops, roles, runs, soak  # noqa: F401 - registers the commands
 from dfcoa_net.cli.app import app, err_console
 
 PARENT_ENV = "DFCOA_PARENT_PID"  # set by the supervisor for every process it starts

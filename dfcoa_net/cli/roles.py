@@ -54,7 +54,8 @@ def _setup(ctx: typer.Context, role: str, ident, scenario: str, agents: int | No
     setup_logging(log_config(ctx), role, ident)
     sc, grid = load(scenario, fleet_overrides(agents, seed))
     try:
-        net = NetworkConfig(connect=connect, fleet=fleet, supervisor=supervisor, lease_s=lease_s)
+        net = NetworkConfig(connect=connect, fleet=fleet, supervisor=supervisor, lease_s=lease_s,
+                            telemetry_interval_s=sc.soak.interval_s)
     except ValidationError as exc:
         raise fail(format_validation_error("command line", exc)) from exc
     return sc, grid, net
@@ -121,13 +122,16 @@ def record(ctx: typer.Context, connect: ConnectOpt,
            plots: Annotated[bool, typer.Option(help="Write plots/*.png.")] = True,
            resume: Annotated[bool, typer.Option(
                help="A restarted recorder: write the next run.N.mcap segment.")] = False,
+           soak: Annotated[bool, typer.Option(
+               help="A soak's recorder: MCAP segments, latency.hlog, laps.csv, events.csv, "
+                    "messages.csv; nothing kept per tick.")] = False,
            ) -> None:
     """The recorder: keeps what the fleet publishes and writes the run directory at the end."""
     from dfcoa_net.recorder.process import run_recorder
 
     sc, grid, net = _setup(ctx, "recorder", 0, scenario, agents, seed, connect, fleet,
                            supervisor, lease_s)
-    _exit(run_recorder(sc, grid, net, out, mode, plots=plots, resume=resume))
+    _exit(run_recorder(sc, grid, net, out, mode, plots=plots, resume=resume, soak=soak))
 
 
 @app.command()

@@ -81,6 +81,37 @@ def events(fleet: str) -> str:
     return f"{_base(fleet)}/events"
 
 
+TELEMETRY = ("hdr", "seqs")
+
+
+def telemetry(fleet: str, source: str, kind: str) -> str:
+    """One process's interval telemetry: ``hdr`` (its latency histograms) or ``seqs`` (what
+    it counted of the sequence numbers it received), e.g. ``dfcoa/default/telemetry/agent3/hdr``."""
+    if kind not in TELEMETRY or not _FLEET.match(str(source)):
+        raise KeyExprError(f"telemetry {source!r}/{kind!r}: a word and one of {TELEMETRY}")
+    return f"{_base(fleet)}/telemetry/{source}/{kind}"
+
+
+def all_telemetry(fleet: str, kind: str) -> str:
+    return f"{_base(fleet)}/telemetry/*/{kind}"
+
+
+def parse_telemetry(key: str, fleet: str) -> str | None:
+    """The telemetry kind of ``dfcoa/{fleet}/telemetry/{source}/{kind}``, or None."""
+    parts = str(key).split("/")
+    if len(parts) != 5 or parts[:3] != [ROOT, fleet, "telemetry"] or parts[4] not in TELEMETRY:
+        return None
+    return parts[4]
+
+
+def topic_word(key: str, fleet: str) -> str:
+    """A key's name inside its fleet as one word, for counters and tags
+    (``dfcoa/default/ugv/3/cmd`` -> ``ugv-3-cmd``); at most 32 characters."""
+    prefix = f"{ROOT}/{fleet}/"
+    rest = key[len(prefix):] if key.startswith(prefix) else key
+    return re.sub(r"[^A-Za-z0-9_-]", "-", rest)[:32] or "-"
+
+
 def everything(fleet: str) -> str:
     """The recorder's subscription: every topic of the fleet."""
     return f"{_base(fleet)}/**"

@@ -13,9 +13,11 @@ A shell reads as *open, subscribe, step, publish*::
 ``ProcessShell`` owns, for one process: its Zenoh session (``FleetSession``), the message
 ``Limits``, the ``DropCounter``, the SIGINT/SIGTERM stop event, the tick-freshness gate (the
 one ``Freshness``), its liveliness token, the watch on the world's end (and, for a process
-``up`` started, on its supervisor), and on exit the drop summary line and a close with a
-timeout. Handlers get decoded messages only: a payload that
-does not decode, or that the freshness gate refuses, is counted and dropped, never raised.
+``up`` started, on its supervisor), its telemetry (every ``telemetry_interval_s``: its latency
+histograms and its sequence-number counts, docs/design.md section 12), and on exit the last
+telemetry, the drop summary line and a close with a timeout. Handlers get decoded messages
+only: a payload that does not decode, or that the freshness gate refuses, is counted and
+dropped, never raised.
 """
 
 from __future__ import annotations
@@ -27,10 +29,12 @@ import time
 from collections.abc import Callable, Hashable
 
 from dfcoa_net.config import NetworkConfig
+from dfcoa_net.metrics.latency import LatencyBook
 from dfcoa_net.net import keys, messages
 from dfcoa_net.net.gate import DropCounter, Freshness
 from dfcoa_net.net.session import FleetSession
 from dfcoa_net.net.validate import DecodeError
+from dfcoa_net.state import LatencyInterval, SeqCounts
 
 
 def stop_on_signals() -> threading.Event:
@@ -47,7 +51,7 @@ class ProcessShell:
 
     def __init__(self, role: str, ident: str | int, net: NetworkConfig,
                  limits: messages.Limits = messages.DEFAULT_LIMITS, mode: str = "client",
-                 signals: bool = True):
+                 signals: bool = True, telemetry: bool = True):
         self.role, self.ident = role, str(ident)
         self.net, self.limits, self._mode, self._signals = net, limits, mode, signals
         self.fleet = keys.check_fleet(net.fleet)
@@ -57,18 +61,38 @@ class ProcessShell:
         self.stop = threading.Event()
         self.world_ended = threading.Event()  # set with ``stop`` when the world ended it
         self.fs: FleetSession | None = None
+        self.latency = LatencyBook()
+        # the name in its telemetry keys and stamps: agent3, world, leader-standby, ...
+        name = self.role + self.ident if role == "agent" else (
+            role if self.ident == "0" else f"{role}-{self.ident}")
+        self.name = "".join(c if c.isalnum() or c in "-_" else "-" for c in name)[:24]
+        self._telemetry_stop = threading.Event()
+        self._telemetry_on = telemetry  # a router has none: it serves every fleet
+        self._telemetry: threading.Thread | None = None
+        self._interval_start = time.time()
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> ProcessShell:
         # ``signals=False``: a caller that keeps SIGINT for itself (the supervisor's Ctrl-C)
         if self._signals:
             self.stop = stop_on_signals()
-        self.fs = FleetSession(self.net, self._mode)
+        self.fs = FleetSession(self.net, self._mode, self.name)
         if self.net.supervisor is not None:
             self._leave_with_supervisor(self.net.supervisor)
+        if not self._telemetry_on:
+            return self
+        self._hdr_pub = self.fs.publisher(keys.telemetry(self.fleet, self.name, "hdr"))
+        self._seq_pub = self.fs.publisher(keys.telemetry(self.fleet, self.name, "seqs"))
+        self._telemetry = threading.Thread(target=self._telemetry_loop, name="telemetry",
+                                           daemon=True)
+        self._telemetry.start()
         return self
 
     def __exit__(self, *exc) -> None:
+        if self._telemetry is not None:  # the last, partial interval goes out too
+            self._telemetry_stop.set()
+            self._telemetry.join(2.0)
+            self._publish_telemetry(time.time())
         (self.log.info if self.drops.total else self.log.debug)(self.drops.summary())
         if self.fs is not None and not self.fs.close():
             self.log.warning("the zenoh session did not close within %.1f s",
@@ -83,6 +107,39 @@ class ProcessShell:
     def running(self, poll_s: float) -> bool:
         """Wait up to ``poll_s``; False once the process is asked to stop."""
         return not self.stop.wait(poll_s)
+
+    # ------------------------------------------------------------------ telemetry
+    def record_ms(self, metric: str, value_ms: float) -> None:
+        """One latency sample (milliseconds) into this interval's histogram of ``metric``."""
+        self.latency.record_ms(metric, value_ms)
+
+    def flush_telemetry(self) -> None:
+        """Send the interval so far now (the world, before its last word)."""
+        if self._telemetry is not None:
+            self._publish_telemetry(time.time())
+
+    def _telemetry_loop(self) -> None:
+        # intervals end on multiples of the interval in Unix time: every process's line up
+        iv = self.net.telemetry_interval_s
+        while True:
+            now = time.time()
+            if self._telemetry_stop.wait((now // iv + 1) * iv - now):
+                return
+            self._publish_telemetry(time.time())
+
+    def _publish_telemetry(self, now: float) -> None:
+        if self.fs is None or self.fs.closed:  # closed early (the recorder): already sent
+            return
+        start, self._interval_start = self._interval_start, now
+        try:
+            for metric, count, payload in self.latency.take():
+                self._hdr_pub.put(messages.encode(LatencyInterval(
+                    self.name, metric, start, now, count, payload)))
+            rows = self.fs.seqs.take()
+            if rows:
+                self._seq_pub.put(messages.encode(SeqCounts(self.name, start, now, rows)))
+        except Exception as exc:  # noqa: BLE001 - telemetry must never take a process down
+            self.log.warning("telemetry not sent: %s", exc)
 
     # ------------------------------------------------------------------ messages
     def subscribe(self, kind: str, key: str, handler: Callable[[str, object], None],

@@ -6,12 +6,18 @@ space read-only, so that tests and operators can ask it what every session decla
 ``FleetSession``: the thin wrapper over one session to subscribe, publish, declare and watch
 liveliness tokens, and close with a timeout (zenoh-python can otherwise hang at interpreter
 exit). Process shells use it through ``dfcoa_net.net.scaffold.ProcessShell``.
+
+Every publisher stamps its messages with a per-publisher sequence number and every subscription
+counts them in the session's ``SeqBook`` (``dfcoa_net.net.seqbook``), so that each receiver
+knows, per topic and publisher, what it lost.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import logging
+import os
 import threading
 from collections.abc import Callable
 
@@ -19,6 +25,7 @@ import zenoh
 
 from dfcoa_net.config import NetworkConfig
 from dfcoa_net.net import keys
+from dfcoa_net.net.seqbook import SeqBook, stamp
 
 _log = logging.getLogger("dfcoa.session")
 
@@ -51,22 +58,46 @@ def zenoh_config(net: NetworkConfig, mode: str = "client") -> zenoh.Config:
     return cfg
 
 
+class StampedPublisher:
+    """A Zenoh publisher whose every ``put`` carries the next number of its own sequence."""
+
+    def __init__(self, pub, reliable: bool, name: str):
+        self._pub, self._reliable, self._name = pub, reliable, name
+        self._seq = itertools.count(1)
+        self._lock = threading.Lock()  # two threads may publish on one key (the agent's)
+
+    def put(self, payload: bytes) -> None:
+        with self._lock:
+            self._pub.put(payload, attachment=stamp(next(self._seq), self._reliable,
+                                                    self._name))
+
+    def undeclare(self) -> None:
+        self._pub.undeclare()
+
+
 class FleetSession:
     """One process's session on one fleet: subscribe, publish, liveliness, close."""
 
-    def __init__(self, net: NetworkConfig, mode: str = "client"):
+    def __init__(self, net: NetworkConfig, mode: str = "client", name: str = "process"):
         self.net = net
         self.fleet = keys.check_fleet(net.fleet)
         self.session = zenoh.open(zenoh_config(net, mode))
         self._entities: list = []
         self._closed = False
+        # this incarnation's publisher name in every stamp (a restart is a new publisher)
+        self.publisher_name = f"{name}-{os.getpid()}"[-32:]
+        self.seqs = SeqBook()
 
     def subscribe(self, key: str, callback: Callable[[str, bytes], None]):
-        """Subscribe ``callback(key, payload_bytes)``."""
+        """Subscribe ``callback(key, payload_bytes)``; every sample's stamp is counted."""
 
         def on_sample(sample: zenoh.Sample) -> None:
+            k = str(sample.key_expr)
+            att = sample.attachment
+            self.seqs.observe(keys.topic_word(k, self.fleet),
+                              None if att is None else att.to_bytes())
             try:
-                callback(str(sample.key_expr), sample.payload.to_bytes())
+                callback(k, sample.payload.to_bytes())
             except Exception:  # noqa: BLE001 - a handler bug must not kill zenoh's thread
                 _log.exception("handler for %s failed", key)
 
@@ -83,7 +114,7 @@ class FleetSession:
             reliability=zenoh.Reliability.BEST_EFFORT)
         pub = self.session.declare_publisher(key, **kw)
         self._entities.append(pub)
-        return pub
+        return StampedPublisher(pub, reliable_block, self.publisher_name)
 
     def declare_alive(self, role: str, ident: str | int = "0"):
         return self.declare_token(keys.alive(self.fleet, role, ident))
@@ -112,6 +143,10 @@ class FleetSession:
         sub = self.session.liveliness().declare_subscriber(key, on_sample, history=history)
         self._entities.append(sub)
         return sub
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
 
     def close(self) -> bool:
         """Undeclare everything and close the session; False when zenoh did not finish in

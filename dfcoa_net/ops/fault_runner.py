@@ -38,8 +38,10 @@ class FaultRunner:
     an ``Event`` to the fleet, both through the supervisor's session."""
 
     def __init__(self, faults: list[FaultConfig], router_endpoint: str, dt_s: float, group,
-                 start_again, echo=print, seed: int = 0):
+                 start_again, echo=print, seed: int = 0, revive: bool = False):
         self.faults = list(faults)
+        self._revive = revive  # a kill is a crash the restart policy brings back (a soak)
+        self.done = 0  # fault actions executed
         self._timeline = FaultTimeline(self.faults)
         self._group = group
         self._start_again = start_again
@@ -94,7 +96,8 @@ class FaultRunner:
             return
         if f.kind in ("kill", "restart") and a.phase == "start":
             if proc is not None and proc.popen.poll() is None:
-                proc.faulted = True  # its death is the experiment, not a failure
+                # its death is the experiment, not a failure; unless the policy revives it
+                proc.faulted = not (self._revive and f.kind == "kill")
                 proc.popen.kill()
                 self._frozen.discard(name)
                 detail = f"SIGKILL pid {proc.popen.pid}"
@@ -127,6 +130,7 @@ class FaultRunner:
             detail = f"the world adds ({f.v_mps:g} m/s, {f.w_radps:g} rad/s)" if (
                 a.phase == "start") else "disturbance over"
         tick = max(self._clock_tick(), 0)
+        self.done += 1
         self._echo(f"fault t={tick * self._dt_s:.1f}s {a.phase} {format_fault(f)}: {detail}")
         if self._publish is not None:
             self._publish(messages.encode(Event("supervisor", f.kind, name, a.phase, tick,

@@ -48,6 +48,7 @@ class Proc:
     args: list[str] = field(default_factory=list)
     faulted: bool = False  # killed by the fault schedule: not a failure
     restarts: int = 0
+    started_at: float = field(default_factory=time.monotonic)
 
     def sample_rss(self) -> None:
         """Peak RSS and CPU time so far, from /proc (the benchmark reports both)."""

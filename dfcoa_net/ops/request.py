@@ -80,6 +80,7 @@ class RunRequest:
     only: Selection | None = None  # None: everything
     standby: bool = False
     log: LogConfig = field(default_factory=LogConfig)
+    soak: bool = False  # a soak (docs/design.md section 12): segmented, bounded recording
 
     @property
     def scenario_file(self) -> Path:
@@ -94,7 +95,7 @@ def resolve_request(scenario: Scenario, grid: OccupancyGrid, run_dir: Path, *,
                     mode: Mode = Mode.lockstep, speed: float = 1.0, fleet: str = "default",
                     connect: str | None = None, only: str | None = None,
                     standby: bool = False, log: LogConfig | None = None,
-                    force: bool = False) -> RunRequest:
+                    force: bool = False, soak: bool = False) -> RunRequest:
     """Validate a run and create its run directory; raises ``StartPoseError``,
     ``PlanningError`` or ``ValueError`` (with a one-line message) before touching the disk.
     ``force``: start a fleet even where this machine's memory looks too small for it."""
@@ -116,14 +117,14 @@ def resolve_request(scenario: Scenario, grid: OccupancyGrid, run_dir: Path, *,
             not connect.startswith("tcp/")):
         raise ValueError(f"--connect {connect}: link faults (delay, partition, reset) need a "
                          "tcp/HOST:PORT router endpoint")
-    _check_run_dir(run_dir, disk_needed_mb(scenario))
+    _check_run_dir(run_dir, disk_needed_mb(scenario, soak))
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
         write_atomic(run_dir / "scenario.toml", scenario_toml(scenario))
     except OSError as exc:
         raise ValueError(f"--out {run_dir}: {exc.strerror}") from exc
     return RunRequest(scenario, run_dir, mode, speed, fleet, connect,
-                      sel if only else None, standby, log or LogConfig())
+                      sel if only else None, standby, log or LogConfig(), soak)
 
 
 def available_memory_mb() -> float | None:
@@ -137,14 +138,17 @@ def available_memory_mb() -> float | None:
     return None
 
 
-def disk_needed_mb(scenario: Scenario) -> float:
+def disk_needed_mb(scenario: Scenario, soak: bool = False) -> float:
     """What a run of ``scenario`` writes, estimated: run.mcap holds per tick every agent's
     sensors (4 bytes a beam plus about 1.1 kB of the other messages and MCAP records), and
     about 0.5 kB for clock, VL and truth (scenario 1, 4 agents, 360 beams: 9.7 kB a tick
     measured, 10.7 kB estimated); plus 10 MB for the arrays, plots and logs, and the reserve."""
     sc = scenario
     per_tick = sc.formation.n_agents * (4 * sc.lidar.num_beams + 1100) + 500
-    return sc.n_ticks * per_tick / 1e6 + 10.0 + sc.supervisor.disk_reserve_mb
+    mcap_mb = sc.n_ticks * per_tick / 1e6
+    if soak and sc.soak.keep_segments is not None:  # a soak keeps its newest segments only
+        mcap_mb = min(mcap_mb, (sc.soak.keep_segments + 1) * sc.soak.segment_mb)
+    return mcap_mb + 10.0 + sc.supervisor.disk_reserve_mb
 
 
 def _check_run_dir(run_dir: Path, need_mb: float) -> None:

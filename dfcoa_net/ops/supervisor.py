@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import signal
 import socket
 import subprocess
 import threading
@@ -97,16 +98,19 @@ class _Watch:
 class Supervisor:
     """One run of one fleet on this host; ``run_fleet`` drives its phases in order."""
 
-    def __init__(self, req: RunRequest, echo: Callable[[str], None] = print):
-        self.req, self.echo = req, echo
+    def __init__(self, req: RunRequest, echo: Callable[[str], None] = print,
+                 on_poll: Callable[[Supervisor], None] | None = None):
+        self.req, self.echo, self.on_poll = req, echo, on_poll
         self.sc = req.scenario
         self.policy = self.sc.supervisor
         self.group = ProcessGroup(req.run_dir, req.log)
         self.shell: ProcessShell | None = None
         self.world: Proc | None = None
         self.endpoint = req.connect or f"tcp/127.0.0.1:{free_port()}"
+        # a soak's kills are brought back by the restart policy (revive), like a crash
         self.faults = FaultRunner(list(self.sc.faults), self.endpoint, self.sc.dt_s, self.group,
-                                  lambda name: self.start(name, resume=True), echo, self.sc.seed)
+                                  lambda name: self.start(name, resume=True), echo, self.sc.seed,
+                                  revive=req.soak)
         net = NetworkConfig(fleet=req.fleet, connect=[self.endpoint])
         lease_s = net.lockstep_lease_s if req.mode == Mode.lockstep else net.lease_s
         self.net = net.model_copy(update={"lease_s": lease_s})
@@ -126,7 +130,7 @@ class Supervisor:
                   "--supervisor", self.ident, *lease]
         if name == "recorder":
             return ["record", *common, "--out", str(self.req.run_dir),
-                    *(["--resume"] if resume else [])]
+                    *(["--resume"] if resume else []), *(["--soak"] if self.req.soak else [])]
         if name.startswith("leader"):
             return ["leader", *common, *(["--standby"] if resume or name != "leader" else [])]
         if name == "world":
@@ -152,11 +156,19 @@ class Supervisor:
             self.failed = True
             return 1
         # the world is the mission: it is never restarted, its death ends the run
+        # a process that ran ``restart_reset_s`` before dying fails for the first time again
+        if time.monotonic() - bad.started_at >= self.policy.restart_reset_s:
+            bad.restarts = 0
         if bad is not self.world and self.policy.restart == "on-failure" and (
                 bad.restarts < self.policy.restart_max):
+            was = bad.name
+            promoted = self._promote_standby(bad)
             backoff = self.policy.restart_backoff_s * 2 ** bad.restarts
-            self.echo(f"warning: {bad.name} (pid {bad.popen.pid}) exited with "
-                      f"{bad.popen.returncode}; restarting it in {backoff:.1f} s")
+            self.echo(f"warning: {was} (pid {bad.popen.pid}) exited with "
+                      f"{bad.popen.returncode}; "
+                      + ("the standby took over; " if promoted else "")
+                      + f"restarting it{' as the new standby' if promoted else ''} "
+                      f"in {backoff:.1f} s")
             bad.faulted = True  # handled
             time.sleep(backoff)
             self.start(bad.name, resume=True).restarts = bad.restarts + 1
@@ -165,6 +177,21 @@ class Supervisor:
                   f"{bad.popen.returncode}\n{bad.tail()}")
         self.failed = True
         return 1
+
+    def _promote_standby(self, bad: Proc) -> bool:
+        """The primary leader died with a standby running: the standby takes over (it watches
+        the primary's token), so it is the leader now and the restart is the new standby."""
+        standby = self.group.find("leader-standby")
+        if bad.name == "leader" and standby is not None and standby.popen.poll() is None:
+            standby.name, bad.name = "leader", "leader-standby"
+            return True
+        return False
+
+    def end_mission(self) -> None:
+        """Ask the world to end the mission now (its last word, then everyone leaves and the
+        recorder keeps everything): SIGINT to its pid."""
+        if self.world is not None and self.world.popen.poll() is None:
+            self.world.popen.send_signal(signal.SIGINT)
 
     # ------------------------------------------------------------------ phases
     def configure(self) -> int | None:
@@ -249,6 +276,8 @@ class Supervisor:
                 for p in self.group.current():
                     p.sample_rss()
                 next_sample = time.monotonic() + 0.5
+            if self.on_poll is not None:
+                self.on_poll(self)
             time.sleep(0.02)
 
     def drain(self) -> int:
@@ -277,7 +306,7 @@ class Supervisor:
         if bad is not None and bad.name != "router":
             self.echo(f"error: {bad.name} exited with {bad.popen.returncode}\n{bad.tail()}")
             return 1
-        return self._verdict()
+        return 0 if self.req.soak else self._verdict()  # a soak's verdict is its summary
 
     def _verdict(self) -> int:
         """The mission's verdict, from the recorder's metrics.json (none on a host without the
@@ -310,9 +339,11 @@ class Supervisor:
         return True
 
 
-def run_fleet(req: RunRequest, echo: Callable[[str], None] = print) -> FleetResult:
-    """Run the mission of ``req`` on this host (see the module docstring for the phases)."""
-    sup = Supervisor(req, echo)
+def run_fleet(req: RunRequest, echo: Callable[[str], None] = print,
+              on_poll: Callable[[Supervisor], None] | None = None) -> FleetResult:
+    """Run the mission of ``req`` on this host (see the module docstring for the phases);
+    ``on_poll(supervisor)`` is called on every turn of the run phase (a soak's monitor)."""
+    sup = Supervisor(req, echo, on_poll)
     rc: int | None = None
     try:
         for phase in (sup.configure, sup.wait_for_ready, sup.run):
@@ -322,8 +353,19 @@ def run_fleet(req: RunRequest, echo: Callable[[str], None] = print) -> FleetResu
         else:
             rc = sup.drain()
     except KeyboardInterrupt:
-        echo("interrupted: stopping the fleet")
         rc = 130
+        if req.soak and sup.world is not None:  # keep the soak: end it, drain, report
+            echo("interrupted: ending the soak; everything recorded so far is kept "
+                 "(Ctrl-C again: stop at once)")
+            try:
+                sup.end_mission()
+                sup.on_poll = None
+                if sup.run() is None:
+                    sup.drain()
+            except KeyboardInterrupt:
+                pass
+        else:
+            echo("interrupted: stopping the fleet")
     finally:
         sup.shut_down()
     res = sup.result

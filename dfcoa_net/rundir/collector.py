@@ -130,6 +130,9 @@ def kind_of(key: str, fleet: str) -> str | None:
              keys.events(fleet): "event", keys.mission_end(fleet): "end"}
     if key in fixed:
         return fixed[key]
+    telemetry = keys.parse_telemetry(key, fleet)
+    if telemetry is not None:
+        return telemetry
     agent = keys.parse_agent_id(key, fleet)
     if agent is None:
         return None

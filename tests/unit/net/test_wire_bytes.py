@@ -174,19 +174,41 @@ OLD_LIMITS_DEFAULT = {
 }
 
 
-@pytest.mark.parametrize("name", [n for n in CASES if n in GOLDEN])
+# kinds that gained fields since (issue 10: the clock's and the VL's due time, the VL's lap):
+# every field is required on the wire, so a message of the old layout is refused, naming the
+# missing field (a process of an older version is told, not misread)
+EXTENDED = ("clock", "vl_state")
+
+
+def _kind(name: str) -> str:
+    return type(CASES[name]).__wire__.kind
+
+
+@pytest.mark.parametrize("name", [n for n in CASES if n in GOLDEN and _kind(n) not in EXTENDED])
 def test_encode_gives_the_old_bytes(name):
     assert M.encode(CASES[name]).hex() == GOLDEN[name]
+
+
+@pytest.mark.parametrize("name", [n for n in CASES if n in GOLDEN and _kind(n) in EXTENDED])
+def test_old_bytes_of_extended_kinds_are_refused_by_name(name):
+    old = bytes.fromhex(GOLDEN[name])
+    with pytest.raises(M.DecodeError, match="missing"):
+        M.decode(_kind(name), old, LIM)
+    new = M.encode(CASES[name])
+    assert len(new) > len(old)  # the new fields go out
+    assert M.encode(M.decode(_kind(name), new, LIM)) == new
 
 
 @pytest.mark.parametrize("limits, old", [(LIM, OLD_LIMITS_LIM),
                                          (M.DEFAULT_LIMITS, OLD_LIMITS_DEFAULT)])
 def test_unpack_limits_are_the_old_ones(limits, old):
     # the kinds the old encoders had (the mission's end came after them)
-    assert {k: tuple(vars(M.unpack_limits(k, limits)).values()) for k in old} == old
+    assert {k: tuple(vars(M.unpack_limits(k, limits)).values()) for k in old
+            if k not in EXTENDED} == {k: v for k, v in old.items() if k not in EXTENDED}
 
 
-@pytest.mark.parametrize("name", [n for n in CASES if n in GOLDEN and n != "cmd_nan"])
+@pytest.mark.parametrize("name", [n for n in CASES if n in GOLDEN and n != "cmd_nan"
+                                  and _kind(n) not in EXTENDED])
 def test_the_old_bytes_decode_and_encode_back(name):
     kind = type(CASES[name]).__wire__.kind
     data = bytes.fromhex(GOLDEN[name])

@@ -12,9 +12,11 @@ from dfcoa_net.state import (
     Clock,
     Command,
     Event,
+    LatencyInterval,
     MissionEnd,
     Plan,
     SensorFrame,
+    SeqCounts,
     TruthFrame,
     VLState,
 )
@@ -35,4 +37,8 @@ EXAMPLES = {
                         np.array([0.4, np.nan, 1.2]), 1),
     "event": Event("supervisor", "kill", "agent2", "start", 7, 0.7, 1.7e9, "SIGKILL"),
     "end": MissionEnd(864, "goal", 0, 2, "0f" * 16),
+    "hdr": LatencyInterval("agent3", "control_loop", 1.7e9, 1.7e9 + 10, 100,
+                           "HISTFAAAACh4nJNpmSzMwMDAxQABzFCaEUKzQ2gmCM0CoZkgNCOEBgAyRgEV"),
+    "seqs": SeqCounts("world", 1.7e9, 1.7e9 + 10,
+                      [("ugv-3-cmd", "agent3-1234", True, 100, 1, 0, 0)]),
 }

@@ -1,0 +1,1 @@
+"""Soak tests (docs/design.md section 12): patrols for hours, chaos, the soak directory."""
