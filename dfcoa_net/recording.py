@@ -53,6 +53,9 @@ class Recording:
     missing_ticks: list = field(default_factory=list)  # ticks the recorder does not hold
     end: dict | None = None  # the world's ``MissionEnd`` (fields), None: never received
     truth_digest: str = ""  # BLAKE2b-128 of the truth frames held, as ``MissionEnd`` has it
+    # networked runs: every control-loop histogram the world sent (``hdr`` messages), added
+    # up, as HdrHistogram's encoding; metrics.json's latency comes from it (design 12)
+    latency_hdr: str | None = None
 
     @classmethod
     def empty(cls, scenario, offsets, plan: WorldPlan, run_mode: str):

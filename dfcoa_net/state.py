@@ -226,6 +226,10 @@ class LatencyInterval:
     start_s: float = wire(SECONDS)  # Unix time, the interval's start
     end_s: float = wire(SECONDS)
     count: int = wire(Int())
+    # read off the histogram by the process that recorded it, so that live readers (the
+    # recorder's log line, the supervisor's live line) need not decode it
+    p99_ms: float = wire(SECONDS)
+    max_ms: float = wire(SECONDS)
     histogram: str = wire(Text(65_536))  # base64 "HISTF..." payload
 
 

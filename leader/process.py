@@ -110,6 +110,15 @@ class _Primary:
             (self.gone.clear if up else self.gone.set)()
 
 
+def _newest(ticks: queue.Queue, newest):
+    """Empty the queue of clock ticks; the newest of them (or ``newest`` when it was empty)."""
+    while True:
+        try:
+            newest = ticks.get_nowait()
+        except queue.Empty:
+            return newest
+
+
 def _stand_by(sh: ProcessShell, setup: Setup, ticks: queue.Queue):
     """Wait as the standby; at takeover return (leader, next tick to publish), or None when
     the mission ended first."""
@@ -120,7 +129,9 @@ def _stand_by(sh: ProcessShell, setup: Setup, ticks: queue.Queue):
     events = sh.publisher(keys.events(sh.fleet))
     started = time.monotonic()
     sh.log.info("standby: following the primary")
+    newest = None  # the newest clock tick seen: a standby keeps no backlog (it may wait hours)
     while sh.running(0):
+        newest = _newest(ticks, newest)
         if primary.gone.wait(0.05):
             break
         # no primary at all (this is a restarted leader): take over after one lease
@@ -131,12 +142,7 @@ def _stand_by(sh: ProcessShell, setup: Setup, ticks: queue.Queue):
     else:
         return None
     wall = time.time()
-    newest = None
-    while True:  # the clock ticks seen so far: take over at the newest one
-        try:
-            newest = ticks.get_nowait()
-        except queue.Empty:
-            break
+    newest = _newest(ticks, newest)  # take over at the newest tick
     with primary.lock:
         last = primary.last
     sc = setup.scenario

@@ -75,7 +75,7 @@ class SoakFiles:
         with self.lock:
             if kind == "hdr":
                 self.hlog.write(f"{msg.metric}.{msg.source}", msg.start_s, msg.end_s,
-                                msg.histogram)
+                                msg.max_ms, msg.histogram)
             elif kind == "seqs":
                 for row in msg.rows:
                     self.messages.row({"receiver": msg.source, "start_s": f"{msg.start_s:.3f}",

@@ -69,11 +69,13 @@ def run_cli(*args: str, cwd, timeout_s: float = 900) -> subprocess.CompletedProc
 
 def ctrl_c_when(proc: subprocess.Popen, ready, settle_s: float,
                 timeout_s: float = 180) -> tuple[str, str]:
-    """Wait until the path ``ready`` exists, let it run ``settle_s``, send SIGINT to the
-    process by its pid, and collect its output; it is killed if it outlives ``timeout_s``."""
+    """Wait until ``ready`` (a path that exists, or a predicate that holds), let it run
+    ``settle_s``, send SIGINT to the process by its pid, and collect its output; it is
+    killed if it outlives ``timeout_s``."""
+    holds = ready if callable(ready) else ready.exists
     try:
-        deadline = time.monotonic() + 120
-        while not ready.exists() and time.monotonic() < deadline:
+        deadline = time.monotonic() + 180
+        while not holds() and time.monotonic() < deadline:
             time.sleep(0.1)
         time.sleep(settle_s)
         proc.send_signal(signal.SIGINT)

@@ -121,6 +121,8 @@ def soak(
 def soak_report(
     directory: Annotated[Path, typer.Argument(help="A soak directory.")],
     plots: Annotated[bool, typer.Option(help="Write plots/*.png.")] = True,
+    warmup: Annotated[str | None, typer.Option(
+        help="Judge again with another warm-up (default: the soak's own).")] = None,
 ) -> None:
     """Rebuild summary.json, report.md and the plots of a soak directory from its files."""
     from dfcoa_net.config import ConfigError
@@ -131,7 +133,9 @@ def soak_report(
         raise fail(f"{directory}: not a soak directory (no soak.json and scenario.toml)")
     try:
         sc, _ = load_scenario(directory / "scenario.toml")
-        summary = write_report(directory, sc.soak, plots=plots)
+        cfg = sc.soak if warmup is None else sc.soak.model_copy(
+            update={"warmup_s": parse_duration(warmup)})
+        summary = write_report(directory, cfg, plots=plots)
     except ConfigError as exc:
         raise fail(str(exc)) from exc
     except (OSError, ValueError) as exc:

@@ -13,6 +13,7 @@ it delayed (coordinated omission). Pure: no I/O, no Zenoh.
 from __future__ import annotations
 
 import threading
+from typing import NamedTuple
 
 import numpy as np
 from hdrh.histogram import HdrHistogram
@@ -43,6 +44,14 @@ def percentiles_ms(h: HdrHistogram, pcts=(50.0, 90.0, 99.0, 99.9)) -> dict[str, 
     return out
 
 
+class Taken(NamedTuple):
+    metric: str
+    count: int
+    p99_ms: float
+    max_ms: float
+    payload: str  # HdrHistogram's compressed base64 encoding
+
+
 class LatencyBook:
     """One process's histograms of the current interval, thread-safe."""
 
@@ -61,13 +70,15 @@ class LatencyBook:
                 h = self._hists[metric] = HdrHistogram(1, self._highest_us, SIGNIFICANT_DIGITS)
             h.record_value(us)
 
-    def take(self) -> list[tuple[str, int, str]]:
-        """``(metric, count, payload)`` of every metric recorded this interval; the next
-        interval starts empty (the same histograms, reset: no allocation per interval)."""
+    def take(self) -> list[Taken]:
+        """What every metric recorded this interval; the next interval starts empty (the
+        same histograms, reset: no allocation per interval)."""
         out = []
         with self._lock:
             for m, h in sorted(self._hists.items()):
                 if h.get_total_count():
-                    out.append((m, int(h.get_total_count()), h.encode().decode()))
+                    out.append(Taken(m, int(h.get_total_count()),
+                                     h.get_value_at_percentile(99.0) / 1000.0,
+                                     h.get_max_value() / 1000.0, h.encode().decode()))
                     h.reset()
         return out

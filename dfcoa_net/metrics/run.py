@@ -13,6 +13,7 @@ from dfcoa_net.config import Scenario
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.metrics.core import RunArrays, compute_metrics, latency_stats, metric_series
 from dfcoa_net.metrics.faults import fault_table
+from dfcoa_net.metrics.latency import decode, percentiles_ms
 from dfcoa_net.metrics.verdict import verdict
 from dfcoa_net.recording import Recording
 
@@ -56,6 +57,9 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
     if not m["goal_reached"]:
         m["time_to_goal_s"] = None  # one meaning of "goal": the formation, not only the VL
     m["interrupted"] = rec.interrupted
+    if rec.latency_hdr:  # the control loop as the world's HdrHistograms recorded it (design 12)
+        p = percentiles_ms(decode(rec.latency_hdr), (50.0, 90.0, 99.0))
+        m["latency_ms"] = {k: p[k] for k in ("p50", "p90", "p99", "max")}
     comp = np.asarray(rec.compute_ms, dtype=float)
     m["agent_compute_ms"] = (latency_stats(comp[np.isfinite(comp)]) if networked else None)
     m["vfh_profile"] = scenario.vfh.profile

@@ -132,9 +132,9 @@ class ProcessShell:
             return
         start, self._interval_start = self._interval_start, now
         try:
-            for metric, count, payload in self.latency.take():
+            for t in self.latency.take():
                 self._hdr_pub.put(messages.encode(LatencyInterval(
-                    self.name, metric, start, now, count, payload)))
+                    self.name, t.metric, start, now, t.count, t.p99_ms, t.max_ms, t.payload)))
             rows = self.fs.seqs.take()
             if rows:
                 self._seq_pub.put(messages.encode(SeqCounts(self.name, start, now, rows)))

@@ -18,7 +18,6 @@ import time
 from collections.abc import Callable
 
 from dfcoa_net.config import FaultConfig, Scenario
-from dfcoa_net.metrics.latency import decode, percentiles_ms
 from dfcoa_net.net import keys
 from dfcoa_net.ops.faults import format_fault, with_faults
 from dfcoa_net.ops.request import RunRequest
@@ -70,8 +69,8 @@ class SoakMonitor:
         self._next_line = time.monotonic() + self.live_every_s
 
     def _on_hdr(self, _key: str, msg) -> None:
-        if msg.metric == "control_loop":
-            self.p99_ms = percentiles_ms(decode(msg.histogram)).get("p99")
+        if msg.metric == "control_loop":  # read off by the world: nothing to decode here
+            self.p99_ms = msg.p99_ms
 
     def __call__(self, sup: Supervisor) -> None:
         if not self._subscribed and sup.shell is not None:

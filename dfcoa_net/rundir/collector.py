@@ -23,6 +23,7 @@ import numpy as np
 from dfcoa_net.config import Scenario
 from dfcoa_net.fleet import fleet_setup
 from dfcoa_net.maps import OccupancyGrid
+from dfcoa_net.metrics.latency import decode
 from dfcoa_net.net import keys, messages
 from dfcoa_net.net.gate import Horizon
 from dfcoa_net.recording import Recording
@@ -33,7 +34,7 @@ from dfcoa_net.state import MODES
 class Collector:
     """Per-tick store of decoded messages; ``recording()`` assembles the complete ticks."""
 
-    KINDS = ("clock", "truth", "vl_state", "cmd", "status", "event", "end")
+    KINDS = ("clock", "truth", "vl_state", "cmd", "status", "event", "end", "hdr")
 
     def __init__(self, n_agents: int, n_ticks: int, horizon_ticks: int = 5):
         self.n, self.n_ticks, self.horizon = n_agents, n_ticks, horizon_ticks
@@ -46,12 +47,16 @@ class Collector:
         self.status: dict[int, dict[int, object]] = {}
         self.events: list = []
         self.end = None  # the world's MissionEnd
+        self.loop_latency = None  # every control-loop histogram added up (one histogram)
+        self._intervals: set = set()  # (source, start) of those added: a repeat adds nothing
 
     def add(self, kind: str, msg) -> str | None:
         """Store a message; None when kept, else why not ("repeat": the first one per (kind,
         tick, agent) wins, so a replayed old message changes nothing; "future": a tick the
         clock does not allow yet)."""
         with self.lock:
+            if kind == "hdr":
+                return self._add_latency(msg)
             if kind == "event":
                 if msg in self.events:
                     return "repeat"
@@ -81,6 +86,19 @@ class Collector:
                 return "repeat"
             store[key] = msg
             return None
+
+    def _add_latency(self, msg) -> str | None:
+        if msg.metric != "control_loop":
+            return None
+        if (msg.source, msg.start_s) in self._intervals:
+            return "repeat"
+        self._intervals.add((msg.source, msg.start_s))
+        h = decode(msg.histogram)
+        if self.loop_latency is None:
+            self.loop_latency = h
+        else:
+            self.loop_latency.add(h)
+        return None
 
     def next_segment(self) -> None:
         """A restarted recorder's file follows: its clock picks up where that recorder joined,
@@ -119,6 +137,8 @@ class Collector:
             rec.missing_ticks = [k for k in range(last + 1) if k not in held]
             rec.end = asdict(self.end) if self.end is not None else None
             rec.truth_digest = digest.hexdigest()
+            if self.loop_latency is not None:
+                rec.latency_hdr = self.loop_latency.encode().decode()
         return rec.finish(MODES)
 
 

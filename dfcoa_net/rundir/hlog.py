@@ -23,8 +23,6 @@ from pathlib import Path
 from hdrh.histogram import HdrHistogram
 from hdrh.log import HistogramLogReader
 
-from dfcoa_net.metrics.latency import decode
-
 
 class HlogWriter:
     def __init__(self, path: Path, base_s: float):
@@ -47,10 +45,10 @@ class HlogWriter:
                            '"Interval_Compressed_Histogram"\n')
             self._fh.flush()
 
-    def write(self, tag: str, start_s: float, end_s: float, payload: str) -> None:
-        h = decode(payload)
+    def write(self, tag: str, start_s: float, end_s: float, max_ms: float,
+              payload: str) -> None:
         self._fh.write(f"Tag={tag},{start_s - self.base_s:.3f},{end_s - start_s:.3f},"
-                       f"{h.get_max_value() / 1000.0:.3f},{payload}\n")
+                       f"{max_ms:.3f},{payload}\n")
         self._fh.flush()
 
     def close(self) -> None:

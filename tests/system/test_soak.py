@@ -12,11 +12,13 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+import subprocess
+import sys
 
 import pytest
 from hdrh.histogram import HdrHistogram
 from hdrh.log import HistogramLogReader
-from netutil import run_cli
+from netutil import ctrl_c_when, run_cli
 
 from dfcoa_net.rundir.mcap_log import read_messages
 
@@ -128,3 +130,22 @@ def test_soak_input_errors_are_one_line(tmp_path):
     r = run_cli("soak", "report", str(tmp_path), cwd=tmp_path, timeout_s=120)
     assert r.returncode != 0 and "not a soak directory" in r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_ctrl_c_ends_the_soak_and_keeps_what_was_recorded(tmp_path):
+    out = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", "soak", "--scenario",
+                             "scenario2", "--agents", "2", "--duration", "20m", "--out",
+                             str(out)], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    # the first lap closed (laps.csv has its row): then Ctrl-C, by the soak's own pid
+    laps = out / "laps.csv"
+    stdout, stderr = ctrl_c_when(
+        proc, lambda: laps.exists() and len(laps.read_text().splitlines()) >= 2,
+        settle_s=0.0, timeout_s=240)
+    assert proc.returncode == 130, stdout[-2000:] + stderr[-2000:]
+    assert "ending the soak" in stdout and "Traceback" not in stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert 10 < s["duration_s"] < 20 * 60 and s["laps"]["rows"] >= 2  # the one in progress too
+    assert (out / "report.md").exists() and (out / "resources.csv").stat().st_size > 0
+    assert s["latency_ms"]["control_loop"]["all"]["count"] > 0

@@ -27,6 +27,7 @@ from netutil import (
 )
 
 from dfcoa_net.loader import load_scenario, resolve_scenario
+from dfcoa_net.metrics.latency import decode, new_histogram
 from dfcoa_net.net import messages
 from dfcoa_net.rundir.files import load_recording, scenario_toml
 from dfcoa_net.rundir.mcap_log import read_messages
@@ -70,6 +71,18 @@ def test_lockstep_up_equals_simulate(scenario, tmp_path):
     assert np.isfinite(rec.latency_ms).all() and (rec.latency_ms > 0).all()
     assert a["deadline_misses"] == 0 and a["agent_compute_ms"]["p50"] > 0
     assert b["latency_ms"] is None and b["agent_compute_ms"] is None
+    # metrics.json's latency is the world's own HdrHistograms of the control loop, as they
+    # are in run.mcap: every interval added up gives exactly its percentiles
+    total, n = new_histogram(), 0
+    for _topic, kind, _t, payload in read_messages(tmp_path / "up" / "run.mcap"):
+        if kind == "hdr":
+            m = messages.decode("hdr", payload)
+            if m.metric == "control_loop":
+                total.add(decode(m.histogram))
+                n += m.count
+    assert n >= 4 * a["ticks"] - 8  # every agent's answer to every tick (the last may miss)
+    assert a["latency_ms"]["p99"] == pytest.approx(total.get_value_at_percentile(99) / 1000)
+    assert a["latency_ms"]["max"] == pytest.approx(total.get_max_value() / 1000)
     # every process ran as its own OS process, each with its log
     logs = sorted(p.stem for p in (tmp_path / "up" / "logs").glob("*.log"))
     assert logs == ["agent1", "agent2", "agent3", "agent4", "leader", "recorder", "router",

@@ -13,7 +13,7 @@ def test_take_encodes_each_metric_and_starts_the_next_interval_empty():
         book.record_ms("control_loop", v / 100.0)
     book.record_ms("tick", 2.5)
     book.record_ms("tick", math.nan)  # no answer: not a latency
-    taken = dict((m, (n, p)) for m, n, p in book.take())
+    taken = {t.metric: (t.count, t.payload) for t in book.take()}
     assert taken.keys() == {"control_loop", "tick"}
     n, payload = taken["control_loop"]
     p = percentiles_ms(decode(payload))
@@ -27,6 +27,7 @@ def test_values_beyond_the_range_still_count():
     book = LatencyBook(highest_ms=100.0)
     book.record_ms("x", 1e9)
     book.record_ms("x", 0.0)
-    ((_, n, payload),) = book.take()
+    ((_, n, p99_ms, max_ms, payload),) = book.take()
     h = decode(payload)
+    assert max_ms == h.get_max_value() / 1000.0 and p99_ms <= max_ms
     assert n == 2 and h.get_max_value() / 1000.0 >= 99.9 and h.get_min_value() >= 1

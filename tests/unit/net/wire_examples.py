@@ -37,7 +37,7 @@ EXAMPLES = {
                         np.array([0.4, np.nan, 1.2]), 1),
     "event": Event("supervisor", "kill", "agent2", "start", 7, 0.7, 1.7e9, "SIGKILL"),
     "end": MissionEnd(864, "goal", 0, 2, "0f" * 16),
-    "hdr": LatencyInterval("agent3", "control_loop", 1.7e9, 1.7e9 + 10, 100,
+    "hdr": LatencyInterval("agent3", "control_loop", 1.7e9, 1.7e9 + 10, 100, 12.5, 20.1,
                            "HISTFAAAACh4nJNpmSzMwMDAxQABzFCaEUKzQ2gmCM0CoZkgNCOEBgAyRgEV"),
     "seqs": SeqCounts("world", 1.7e9, 1.7e9 + 10,
                       [("ugv-3-cmd", "agent3-1234", True, 100, 1, 0, 0)]),

@@ -32,7 +32,7 @@ def _payload(ms: float, n: int = 100) -> str:
     book = LatencyBook()
     for i in range(n):
         book.record_ms("m", ms * (1.0 + 0.001 * i))
-    return book.take()[0][2]
+    return book.take()[0].payload
 
 
 def soak_dir(tmp_path, *, leak_mb_per_h=0.0, lost=0, lost_in_fault=0, late_p99_ms=10.0,
@@ -42,7 +42,7 @@ def soak_dir(tmp_path, *, leak_mb_per_h=0.0, lost=0, lost_in_fault=0, late_p99_m
     w = HlogWriter(tmp_path / "latency.hlog", T0)
     for i in range(180):
         ms = late_p99_ms if i == 170 else 10.0
-        w.write("control_loop.world", T0 + 10 * i, T0 + 10 * (i + 1), _payload(ms))
+        w.write("control_loop.world", T0 + 10 * i, T0 + 10 * (i + 1), ms, _payload(ms))
     w.close()
     res = []
     for k in range(360):  # every 5 s
