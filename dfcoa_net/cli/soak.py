@@ -50,7 +50,7 @@ def parse_duration(text: str) -> float:
 def soak(
     ctx: typer.Context,
     scenario: Annotated[str, typer.Option(help="Bundled scenario (its patrol) or a TOML file "
-                                          "with [leader] waypoints.")] = "scenario1",
+                                          "with leader.waypoints.")] = "scenario1",
     agents: AgentsOpt = None,
     seed: SeedOpt = None,
     duration: Annotated[str | None, typer.Option(

@@ -63,7 +63,7 @@ class SoakMonitor:
         self.req, self.t0_s, self.echo = req, t0_s, echo
         self.resources = ResourceLog(req.run_dir / "resources.csv", cfg.resources_every_s, t0_s)
         self.tty = sys.stdout.isatty()
-        self.live_every_s = live_every_s or (2.0 if self.tty else 60.0)
+        self.live_every_s = live_every_s or (10.0 if self.tty else 60.0)
         self.p99_ms: float | None = None
         self._subscribed = False
         self._next_line = time.monotonic() + self.live_every_s

@@ -39,7 +39,7 @@ def verdict_line(summary: dict) -> str:
 
 
 def report_md(s: dict, plots: bool = True) -> str:
-    lines = [f"# Soak report: {verdict_line(s)}", "",
+    lines = [f"# Soak report: {verdict_line(s).removeprefix('Soak verdict: ')}", "",
              f"{s['duration_s'] / 60:.1f} min, {s['laps']['closed']} laps closed "
              f"(mean lap {s['laps']['lap_time_s_mean']} s), {s['collisions']} collisions, "
              f"{s['faults']['injected']} faults injected, {s['faults']['recovered']} recovered.",

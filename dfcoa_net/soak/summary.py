@@ -87,7 +87,8 @@ def merged(intervals: list[Interval], metric: str, t0: float = -math.inf,
 def latency_summary(intervals: list[Interval], start_s: float, end_s: float,
                     windows) -> dict:
     out = {}
-    hours = max(1, math.ceil((end_s - start_s) / 3600.0 - 1e-9))
+    # whole hours; the minutes past the last one (start-up, the drain) go to the last hour
+    hours = max(1, int((end_s - start_s) // 3600.0))
     for metric in sorted({iv.metric for iv in intervals}):
         first = percentiles_ms(merged(intervals, metric, start_s, start_s + DRIFT_WINDOW_S,
                                       windows))
@@ -96,8 +97,10 @@ def latency_summary(intervals: list[Interval], start_s: float, end_s: float,
         out[metric] = {
             "all": percentiles_ms(merged(intervals, metric)),
             "outside_faults": percentiles_ms(merged(intervals, metric, windows=windows)),
-            "per_hour": [percentiles_ms(merged(intervals, metric, start_s + 3600.0 * h,
-                                               start_s + 3600.0 * (h + 1))) for h in range(hours)],
+            "per_hour": [percentiles_ms(merged(
+                intervals, metric, -math.inf if h == 0 else start_s + 3600.0 * h,
+                math.inf if h == hours - 1 else start_s + 3600.0 * (h + 1)))
+                for h in range(hours)],
             "first_10min": first, "last_10min": last,
             "drift_p50_ms": _diff(last, first, "p50"), "drift_p99_ms": _diff(last, first, "p99"),
         }

@@ -54,9 +54,14 @@ def latency_criterion(series: list[dict], windows: list[Window], start_s: float,
     base = clean[0]["p99_ms"]
     worst = max(clean, key=lambda iv: iv["p99_ms"])
     ratio = worst["p99_ms"] / base if base > 0 else math.inf
+    over = [iv for iv in clean if iv["p99_ms"] > cfg.p99_factor * base]
+    minute = [(iv["start_s"] - start_s) / 60 for iv in over]
+    when = (f"; {len(over)} over the limit, from minute {minute[0]:.1f} to {minute[-1]:.1f}"
+            if over else "")
     return Criterion("latency_p99", ratio <= cfg.p99_factor, round(ratio, 3), cfg.p99_factor,
-                     f"worst clean interval p99 {worst['p99_ms']:.1f} ms = {ratio:.2f}x the "
-                     f"first ({base:.1f} ms), {len(clean)} clean intervals")
+                     f"worst clean interval p99 {worst['p99_ms']:.1f} ms (minute "
+                     f"{(worst['start_s'] - start_s) / 60:.1f}) = {ratio:.2f}x the first "
+                     f"({base:.1f} ms), {len(clean)} clean intervals{when}")
 
 
 def rss_criterion(slopes: dict[str, float | None], cfg: SoakConfig) -> Criterion:

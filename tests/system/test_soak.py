@@ -1,4 +1,4 @@
-"""``dfcoa-net soak`` end to end (docs/design.md section 12): a 150-second soak of scenario 2's
+"""``dfcoa-net soak`` end to end (docs/design.md section 12): a 2-minute soak of scenario 2's
 patrol with one fault, its outputs read back (the .hlog with the hdrhistogram package), the
 report rebuilt, and the verdict made to fail by a deliberate leak and a dropped message.
 
@@ -33,7 +33,7 @@ def _rows(path):
 @pytest.fixture(scope="module")
 def soak_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("soak") / "soak"
-    res = run_cli("soak", "--scenario", "scenario2", "--agents", "4", "--duration", "150s",
+    res = run_cli("soak", "--scenario", "scenario2", "--agents", "4", "--duration", "120s",
                   "--warmup", "20s", "--fault", "kill:agent2@45s", "--out", str(out),
                   cwd=out.parent, timeout_s=600)
     print(res.stdout[-3000:], res.stderr[-2000:])
@@ -62,7 +62,7 @@ def test_the_latency_log_reads_back_with_hdrhistogram(soak_dir):
                 "vl_receipt.agent1", "compute.agent3"):
         assert counts.get(tag, 0) > 0, (tag, sorted(counts))
     ticks = counts["tick.world"]
-    assert 1000 <= ticks <= 1500  # 150 s at 10 Hz: every tick the world ran
+    assert 900 <= ticks <= 1300  # 120 s at 10 Hz: every tick the world ran
     # the control loop: one sample per command that answered a tick, about 4 per tick
     assert 3 * ticks <= counts["control_loop.world"] <= 4 * ticks + 10
 
@@ -88,9 +88,9 @@ def test_resources_events_laps_and_messages_say_what_happened(soak_dir):
     assert sum(int(m["received"]) for m in reliable) > 1000
     s = json.loads((soak_dir / "summary.json").read_text())
     assert s["faults"]["injected"] == 1 and s["faults"]["recovered"] == 1
-    assert s["latency_ms"]["control_loop"]["all"]["count"] > 3000
+    assert s["latency_ms"]["control_loop"]["all"]["count"] > 2700
     segment = list(read_messages(soak_dir / "run-0000.mcap"))  # whole and readable alone
-    assert sum(1 for _t, kind, _ns, _p in segment if kind == "truth") >= 1000
+    assert sum(1 for _t, kind, _ns, _p in segment if kind == "truth") >= 900
 
 
 def test_report_rebuilds_the_same_verdict_and_fails_a_leak_or_a_lost_message(soak_dir,
