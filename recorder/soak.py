@@ -16,7 +16,6 @@ the ``keep_segments`` cap deletes.
 
 from __future__ import annotations
 
-import csv
 import threading
 import time
 from pathlib import Path
@@ -24,6 +23,7 @@ from pathlib import Path
 from dfcoa_net.config import Scenario
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.metrics.laps import LAP_FIELDS, LapMeter
+from dfcoa_net.rundir.files import AppendCsv
 from dfcoa_net.rundir.hlog import HlogWriter
 
 EVENT_FIELDS = ("wall_s", "t_s", "tick", "source", "what", "target", "phase", "text")
@@ -40,23 +40,6 @@ def soak_segments(run_dir: Path) -> list[Path]:
     return sorted(run_dir.glob("run-[0-9][0-9][0-9][0-9].mcap"))
 
 
-class _Csv:
-    def __init__(self, path: Path, fields: tuple[str, ...]):
-        fresh = not path.exists() or path.stat().st_size == 0
-        self._fh = open(path, "a", newline="", encoding="utf-8")  # noqa: SIM115 - held
-        self._w = csv.DictWriter(self._fh, fieldnames=fields, extrasaction="ignore")
-        if fresh:
-            self._w.writeheader()
-            self._fh.flush()
-
-    def row(self, values: dict) -> None:
-        self._w.writerow({k: ("" if v is None else v) for k, v in values.items()})
-        self._fh.flush()
-
-    def close(self) -> None:
-        self._fh.close()
-
-
 class SoakFiles:
     """The soak directory's line files; ``on(kind, msg)`` from any thread."""
 
@@ -65,9 +48,9 @@ class SoakFiles:
         self.lock = threading.Lock()
         iv = self.cfg.interval_s
         self.hlog = HlogWriter(run_dir / "latency.hlog", (time.time() // iv) * iv)
-        self.events = _Csv(run_dir / "events.csv", EVENT_FIELDS)
-        self.messages = _Csv(run_dir / "messages.csv", MESSAGE_FIELDS)
-        self.laps = _Csv(run_dir / "laps.csv", LAP_FIELDS)
+        self.events = AppendCsv(run_dir / "events.csv", EVENT_FIELDS)
+        self.messages = AppendCsv(run_dir / "messages.csv", MESSAGE_FIELDS)
+        self.laps = AppendCsv(run_dir / "laps.csv", LAP_FIELDS)
         self.meter = LapMeter(scenario, grid, offsets, plan)
         self.laps_closed = 0
 

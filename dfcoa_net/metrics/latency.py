@@ -67,7 +67,7 @@ class LatencyBook:
         with self._lock:
             h = self._hists.get(metric)
             if h is None:
-                h = self._hists[metric] = HdrHistogram(1, self._highest_us, SIGNIFICANT_DIGITS)
+                h = self._hists[metric] = new_histogram(self._highest_us / 1000.0)
             h.record_value(us)
 
     def take(self) -> list[Taken]:

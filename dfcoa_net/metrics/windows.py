@@ -40,10 +40,6 @@ def fault_windows(events: list[dict], recovery_s: float, clock: str = "t_s") -> 
     return out
 
 
-def inside(t: float, windows: list[Window]) -> bool:
-    return any(a <= t <= b for a, b, _ in windows)
-
-
 def overlaps(t0: float, t1: float, windows: list[Window]) -> bool:
     """Whether the interval [t0, t1] meets any window."""
     return any(a <= t1 and t0 <= b for a, b, _ in windows)

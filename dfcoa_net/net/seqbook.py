@@ -108,14 +108,3 @@ class SeqBook:
                     rows.append((*key, s.reliable, *delta))
                     self._taken[key] = now
         return rows
-
-    def totals(self) -> dict[str, int]:
-        """Everything counted so far, summed over streams."""
-        with self._lock:
-            out = {"received": 0, "gaps": 0, "duplicates": 0, "reordered": 0}
-            for s in self._streams.values():
-                out["received"] += s.received
-                out["gaps"] += s.gaps
-                out["duplicates"] += s.duplicates
-                out["reordered"] += s.reordered
-            return out

@@ -7,12 +7,13 @@ too. A row is appended and flushed per process and sample, so a soak cut short k
 
 from __future__ import annotations
 
-import csv
 import os
 import time
 from pathlib import Path
 
 import psutil
+
+from dfcoa_net.rundir.files import AppendCsv
 
 FIELDS = ("t_s", "wall_s", "name", "pid", "rss_mb", "uss_mb", "cpu_pct", "threads", "fds")
 
@@ -20,11 +21,7 @@ FIELDS = ("t_s", "wall_s", "name", "pid", "rss_mb", "uss_mb", "cpu_pct", "thread
 class ResourceLog:
     def __init__(self, path: Path, every_s: float, t0_s: float):
         self.every_s, self.t0_s = every_s, t0_s
-        fresh = not path.exists() or path.stat().st_size == 0
-        self._fh = open(path, "a", newline="", encoding="utf-8")  # noqa: SIM115 - held
-        self._w = csv.writer(self._fh)
-        if fresh:
-            self._w.writerow(FIELDS)
+        self._csv = AppendCsv(path, FIELDS)
         self._ps: dict[int, psutil.Process] = {}
         self._next = 0.0
         self.last: dict[str, float] = {}  # name -> RSS (MB) at the newest sample
@@ -52,12 +49,12 @@ class ResourceLog:
             except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
                 self._ps.pop(pid, None)
                 continue
-            self._w.writerow(row)
+            self._csv.row(dict(zip(FIELDS, row, strict=True)), flush=False)
             self.last[name] = row[4]
-        self._fh.flush()
+        self._csv.flush()
         live = {pid for _n, pid in procs} | {os.getpid()}
         for pid in [p for p in self._ps if p not in live]:
             del self._ps[pid]
 
     def close(self) -> None:
-        self._fh.close()
+        self._csv.close()

@@ -10,6 +10,7 @@ temporary file beside it, then a rename (atomic against a kill).
 
 from __future__ import annotations
 
+import csv
 import io
 import json
 import os
@@ -91,3 +92,28 @@ def load_recording(path: Path) -> Recording:
     rec.end = meta.get("end")
     rec.truth_digest = str(meta.get("truth_digest", ""))
     return rec
+
+
+class AppendCsv:
+    """A CSV file written a row at a time and flushed after each, for the line files of a
+    long run (a run cut short keeps every row written); the header is written only into a
+    new or empty file, so a restarted writer appends to what is there."""
+
+    def __init__(self, path: Path, fields: tuple[str, ...]):
+        fresh = not path.exists() or path.stat().st_size == 0
+        self._fh = open(path, "a", newline="", encoding="utf-8")  # noqa: SIM115 - held
+        self._w = csv.DictWriter(self._fh, fieldnames=fields, extrasaction="ignore")
+        if fresh:
+            self._w.writeheader()
+            self._fh.flush()
+
+    def row(self, values: dict, flush: bool = True) -> None:
+        self._w.writerow({k: ("" if v is None else v) for k, v in values.items()})
+        if flush:
+            self._fh.flush()
+
+    def flush(self) -> None:
+        self._fh.flush()
+
+    def close(self) -> None:
+        self._fh.close()

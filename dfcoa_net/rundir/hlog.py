@@ -23,6 +23,8 @@ from pathlib import Path
 from hdrh.histogram import HdrHistogram
 from hdrh.log import HistogramLogReader
 
+from dfcoa_net.metrics.latency import new_histogram
+
 
 class HlogWriter:
     def __init__(self, path: Path, base_s: float):
@@ -73,7 +75,7 @@ class Interval:
 
 def read_hlog(path: Path) -> list[Interval]:
     """Every interval of the log, read with the ``hdrhistogram`` package's own reader."""
-    reader = HistogramLogReader(str(path), HdrHistogram(1, 60_000_000, 3))
+    reader = HistogramLogReader(str(path), new_histogram())
     out = []
     try:
         while (h := reader.get_next_interval_histogram()) is not None:

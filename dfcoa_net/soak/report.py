@@ -17,15 +17,15 @@ import numpy as np
 from dfcoa_net.config import SoakConfig
 from dfcoa_net.metrics.windows import fault_windows
 from dfcoa_net.rundir.files import write_atomic
-from dfcoa_net.rundir.hlog import read_hlog
-from dfcoa_net.soak.summary import build_summary, events_of, latency_series, merged, read_rows
+from dfcoa_net.soak.summary import SoakData, build_summary, latency_series, merged
 
 
 def write_report(run_dir: Path, cfg: SoakConfig, plots: bool = True) -> dict:
-    summary = build_summary(run_dir, cfg)
+    data = SoakData.load(run_dir)  # every file read once, for the summary and the plots
+    summary = build_summary(run_dir, cfg, data)
     write_atomic(run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
     if plots:
-        _plots(run_dir, cfg, summary)
+        _plots(data, cfg, summary)
     write_atomic(run_dir / "report.md", report_md(summary, plots))
     return summary
 
@@ -92,19 +92,18 @@ def _shade(ax, windows, t0: float) -> None:
                    color="tab:red", alpha=0.12, lw=0)
 
 
-def _plots(run_dir: Path, cfg: SoakConfig, s: dict) -> None:
+def _plots(data: SoakData, cfg: SoakConfig, s: dict) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = run_dir / "plots"
+    out = data.run_dir / "plots"
     out.mkdir(exist_ok=True)
     t0 = s["started_s"]
-    events = events_of(read_rows(run_dir / "events.csv"))
-    wall_w = fault_windows(events, cfg.recovery_s, clock="wall_s")
-    sim_w = fault_windows(events, cfg.recovery_s, clock="t_s")
-    intervals = read_hlog(run_dir / "latency.hlog") if (run_dir / "latency.hlog").exists() else []
+    wall_w = fault_windows(data.events, cfg.recovery_s, clock="wall_s")
+    sim_w = fault_windows(data.events, cfg.recovery_s, clock="t_s")
+    intervals = data.intervals
     series = latency_series(intervals)
 
     fig, axes = plt.subplots(len(series) or 1, 1, figsize=(10, 2.4 * max(len(series), 1)),
@@ -141,7 +140,7 @@ def _plots(run_dir: Path, cfg: SoakConfig, s: dict) -> None:
     fig.savefig(out / "latency_distribution.png", dpi=90)
     plt.close(fig)
 
-    rows = read_rows(run_dir / "resources.csv")
+    rows = data.resources
     fig, ax = plt.subplots(figsize=(10, 5))
     slopes = s["rss_mb"]["slope_mb_per_h"]
     for name in sorted({r["name"] for r in rows}):
@@ -157,7 +156,7 @@ def _plots(run_dir: Path, cfg: SoakConfig, s: dict) -> None:
     fig.savefig(out / "rss.png", dpi=90)
     plt.close(fig)
 
-    laps = read_rows(run_dir / "laps.csv")
+    laps = data.laps
     fig, axes = plt.subplots(4, 1, figsize=(10, 8), sharex=True)
     for ax, key in zip(axes, ("fce_rms_m", "fse_rms_m", "stability_clean_pct",
                               "min_inter_vehicle_m"), strict=True):

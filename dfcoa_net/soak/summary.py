@@ -15,6 +15,7 @@ import csv
 import json
 import math
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -163,15 +164,33 @@ def message_losses(rows: list[dict], windows) -> dict:
 
 
 # ---------------------------------------------------------------------- all of it
-def build_summary(run_dir: Path, cfg: SoakConfig) -> dict:
-    meta = json.loads((run_dir / "soak.json").read_text()) if (
-        run_dir / "soak.json").exists() else {}
-    hlog = run_dir / "latency.hlog"
-    intervals = read_hlog(hlog) if hlog.exists() else []
-    resources = read_rows(run_dir / "resources.csv")
-    laps = read_rows(run_dir / "laps.csv")
-    events = events_of(read_rows(run_dir / "events.csv"))
-    msgs = read_rows(run_dir / "messages.csv")
+@dataclass(frozen=True)
+class SoakData:
+    """A soak directory's files, read once (``load``) for the summary and the plots."""
+
+    run_dir: Path
+    meta: dict
+    intervals: list[Interval]
+    resources: list[dict]
+    laps: list[dict]
+    events: list[dict]
+    messages: list[dict]
+
+    @classmethod
+    def load(cls, run_dir: Path) -> SoakData:
+        meta = run_dir / "soak.json"
+        hlog = run_dir / "latency.hlog"
+        return cls(run_dir, json.loads(meta.read_text()) if meta.exists() else {},
+                   read_hlog(hlog) if hlog.exists() else [],
+                   read_rows(run_dir / "resources.csv"), read_rows(run_dir / "laps.csv"),
+                   events_of(read_rows(run_dir / "events.csv")),
+                   read_rows(run_dir / "messages.csv"))
+
+
+def build_summary(run_dir: Path, cfg: SoakConfig, data: SoakData | None = None) -> dict:
+    d = data or SoakData.load(run_dir)
+    meta, intervals, resources, laps, events, msgs = (d.meta, d.intervals, d.resources,
+                                                      d.laps, d.events, d.messages)
     start = float(meta.get("started_s") or min((iv.start_s for iv in intervals), default=0.0))
     end = max([float(meta.get("ended_s") or 0.0), *(iv.end_s for iv in intervals)])
     wall_windows = fault_windows(events, cfg.recovery_s, clock="wall_s")

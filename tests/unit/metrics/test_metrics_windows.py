@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from dfcoa_net.metrics.windows import fault_windows, inside, overlaps
+from dfcoa_net.metrics.windows import fault_windows, overlaps
 
 
 def ev(t, source, what, target, phase):
@@ -36,7 +36,7 @@ def test_a_delay_without_presence_changes_is_its_window_plus_recovery():
               ev(25, "supervisor", "delay", "agent3", "end")]
     w = fault_windows(events, 3.0)
     assert w == [(5.0, 28.0, "delay:agent3")]
-    assert inside(27.9, w) and not inside(28.1, w)
+    assert overlaps(27.9, 27.9, w) and not overlaps(28.1, 28.1, w)
     assert overlaps(0.0, 5.0, w) and not overlaps(28.5, 40.0, w)
 
 
