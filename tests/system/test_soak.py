@@ -73,7 +73,8 @@ def test_resources_events_laps_and_messages_say_what_happened(soak_dir):
     assert {"world", "recorder", "leader", "leader-standby", "router", "supervisor",
             "agent1", "agent2", "agent3", "agent4"} <= names
     assert len({r["pid"] for r in res if r["name"] == "agent2"}) == 2  # killed, restarted
-    assert all(float(r["rss_mb"]) > 10 for r in res)
+    # a sample taken as a restarted process execs can be tiny; each process's largest is real
+    assert all(max(float(r["rss_mb"]) for r in res if r["name"] == n) > 10 for n in names)
     events = _rows(soak_dir / "events.csv")
     kinds = [(e["source"], e["what"], e["target"], e["phase"]) for e in events]
     assert ("supervisor", "kill", "agent2", "start") in kinds
