@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from enum import StrEnum
+from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -465,6 +466,13 @@ class NetworkConfig(Strict):
     supervisor_gone_s: PosFloat = 10.0
     # every process publishes its latency histograms and sequence counts this often
     telemetry_interval_s: Annotated[float, Field(ge=0.5, le=3600)] = 10.0
+    # security (docs/design.md section 13): the fleet's secrets directory and this process's
+    # identity in it (None: no credentials, the --insecure fleet); a router's identity is
+    # router-<name>, or None for one host's router that dials nobody
+    secrets: Path | None = None
+    identity: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")] | None = None
+    # an operator's own Zenoh settings (JSON5), applied over the generated ones
+    zenoh_config: Path | None = None
 
 
 class LogConfig(Strict):

@@ -131,7 +131,7 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
         return EXIT_DISK_FULL if sink.full else 4
     # the figures first: on a full disk they are what the reserve's room is for
     write_outputs(rec, grid, scenario, run_dir, plots=plots and not sink.full,
-                  invalid_messages=invalid)
+                  invalid_messages=invalid, insecure=net.secrets is None)
     try:
         save_recording(rec, run_dir / "arrays.npz")
     except OSError as exc:

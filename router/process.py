@@ -20,7 +20,10 @@ def run_router(net: NetworkConfig) -> int:
     with ProcessShell("router", "0", net, mode="router", telemetry=False) as sh:
         zid = str(sh.fs.session.zid())
         sh.fs.declare_token(keys.router_alive(zid))
-        sh.log.info("router %s listening on %s", zid, ", ".join(net.listen))
+        sh.log.info("router %s listening on %s; %s", zid, ", ".join(net.listen),
+                    "credentials and access control of the fleet's secrets "
+                    f"({net.secrets})" if net.secrets else "INSECURE: no credentials, no "
+                    "access control")
         while sh.running(0.5):
             pass
     return 0

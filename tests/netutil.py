@@ -23,12 +23,16 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def router_ready(endpoint: str, proc: subprocess.Popen, timeout_s: float = 30.0) -> bool:
-    """Ready by protocol: a client session to ``endpoint`` opens and sees a router's token."""
+def router_ready(endpoint: str, proc: subprocess.Popen, timeout_s: float = 30.0,
+                 secrets: Path | None = None, fleet: str = "default") -> bool:
+    """Ready by protocol: a client session to ``endpoint`` opens and sees a router's token
+    (with ``secrets``: as that fleet's supervisor)."""
     end = time.monotonic() + timeout_s
+    net = NetworkConfig(connect=[endpoint], fleet=fleet, secrets=secrets,
+                        identity="supervisor" if secrets else None)
     while time.monotonic() < end and proc.poll() is None:
         try:
-            fs = FleetSession(NetworkConfig(connect=[endpoint]))
+            fs = FleetSession(net)
         except Exception:  # noqa: BLE001 - zenoh's ZError: nobody listens there yet
             time.sleep(0.05)
             continue
@@ -41,18 +45,26 @@ def router_ready(endpoint: str, proc: subprocess.Popen, timeout_s: float = 30.0)
 
 
 class RouterProc:
-    def __init__(self, port: int, extra: list[str] | None = None):
+    """``dfcoa-net router`` on a free port: ``--insecure``, or with a fleet's ``secrets``
+    (and ``name``, its identity there, for tls/ endpoints and links)."""
+
+    def __init__(self, port: int, extra: list[str] | None = None, secrets: Path | None = None,
+                 name: str | None = None, scheme: str = "tcp", fleet: str = "default"):
         self.port = port
-        self.endpoint = f"tcp/127.0.0.1:{port}"
+        self.endpoint = f"{scheme}/127.0.0.1:{port}"
         self.log = tempfile.TemporaryFile(mode="w+")  # a pipe nobody reads could fill up
+        sec = ["--insecure"] if secrets is None else [
+            "--secrets", str(secrets), *(["--name", name] if name else [])]
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "dfcoa_net.cli", "router", "--listen", self.endpoint,
-             *(extra or [])], stdout=self.log, stderr=subprocess.STDOUT, text=True,
+             *sec, *(extra or [])], stdout=self.log, stderr=subprocess.STDOUT, text=True,
             env={**os.environ, "COLUMNS": "200"})
-        if not router_ready(self.endpoint, self.proc):
-            self.stop()
+        if not router_ready(self.endpoint, self.proc, secrets=secrets, fleet=fleet):
+            stop_process(self.proc, 20.0)
             self.log.seek(0)
-            raise RuntimeError(f"router did not start: {self.log.read()[-2000:]}")
+            text = self.log.read()[-2000:]
+            self.log.close()
+            raise RuntimeError(f"router did not start: {text}")
 
     def stop(self, timeout_s: float = 20.0) -> int:
         try:

@@ -11,7 +11,14 @@ import os
 import signal
 import sys
 
-from dfcoa_net.cli import bench, ops, roles, runs, soak  # noqa: F401 - registers the commands
+from dfcoa_net.cli import (  # noqa: F401 - registers the commands
+    bench,
+    ops,
+    roles,
+    runs,
+    secrets,
+    soak,
+)
 from dfcoa_net.cli.app import app, err_console
 
 PARENT_ENV = "DFCOA_PARENT_PID"  # set by the supervisor for every process it starts

@@ -9,6 +9,7 @@ field and the reason), 130 interrupted.
 from __future__ import annotations
 
 from enum import StrEnum
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -118,3 +119,19 @@ AgentsOpt = Annotated[int | None, typer.Option(min=1, max=256, help="Number of U
 SeedOpt = Annotated[int | None, typer.Option(min=0, help="Seed (default: the file's).")]
 ModeOpt = Annotated[Mode, typer.Option(help="lockstep (deterministic) or realtime.")]
 SpeedOpt = Annotated[float, typer.Option(min=0.01, max=1000, help="Realtime speed-up.")]
+SecretsOpt = Annotated[Path | None, typer.Option(
+    help="The fleet's secrets directory (dfcoa-net secrets init): credentials, access "
+    "control, certificates.")]
+InsecureOpt = Annotated[bool, typer.Option(
+    help="No credentials and no access control: any process that reaches the router can "
+    "read and write every topic.")]
+ZenohConfigOpt = Annotated[Path | None, typer.Option(
+    help="A Zenoh configuration file (JSON5) whose settings go over the generated ones.")]
+
+
+def security_of(secrets: Path | None, insecure: bool, zenoh_config: Path | None,
+                tls: bool = False):
+    """The command line's security options as one ``Security`` (checked by the request)."""
+    from dfcoa_net.ops.request import Security
+
+    return Security(insecure=insecure, secrets=secrets, tls=tls, zenoh_config=zenoh_config)

@@ -13,15 +13,19 @@ from dfcoa_net.cli.app import (
     AgentsOpt,
     ConnectOpt,
     FleetOpt,
+    InsecureOpt,
     ModeOpt,
+    SecretsOpt,
     SeedOpt,
     SpeedOpt,
+    ZenohConfigOpt,
     app,
     console,
     fail,
     fleet_overrides,
     load,
     log_config,
+    security_of,
 )
 from dfcoa_net.config import ConfigError, Mode, NetworkConfig
 from dfcoa_net.loader import format_validation_error
@@ -55,6 +59,11 @@ def up(
         help="Also run a hot-standby leader that takes over when the primary dies.")] = False,
     force: Annotated[bool, typer.Option(
         help="Start even where this machine's memory looks too small for the fleet.")] = False,
+    secrets: SecretsOpt = None,
+    tls: Annotated[bool, typer.Option(
+        help="Every link of this host over mutual TLS (certificates made for the run).")] = False,
+    insecure: InsecureOpt = False,
+    zenoh_config: ZenohConfigOpt = None,
 ) -> None:
     """Start router, world, recorder, leader and N agents as separate OS processes, run the
     mission (with its fault schedule), stop them all cleanly and print the Table 5 report."""
@@ -78,7 +87,8 @@ def up(
     try:
         req = resolve_request(sc, grid, run_dir, mode=mode, speed=speed, fleet=fleet,
                               connect=connect, only=only, standby=standby, log=log_config(ctx),
-                              force=force)
+                              force=force,
+                              security=security_of(secrets, insecure, zenoh_config, tls))
     except (StartPoseError, PlanningError, ValueError) as exc:
         raise fail(str(exc)) from exc
     res = run_fleet(req, echo=lambda m: console.print(m, highlight=False, markup=False))
@@ -125,7 +135,8 @@ def experiment(
 @app.command()
 def status(ctx: typer.Context, connect: ConnectOpt, fleet: FleetOpt = "default",
            listen_s: Annotated[float, typer.Option(min=0.1, help="Seconds to listen.")] = 1.0,
-           ) -> None:
+           secrets: SecretsOpt = None, insecure: InsecureOpt = False,
+           zenoh_config: ZenohConfigOpt = None) -> None:
     """The live processes of a fleet (from their liveliness tokens) with their last tick."""
     from rich.table import Table
 
@@ -133,9 +144,16 @@ def status(ctx: typer.Context, connect: ConnectOpt, fleet: FleetOpt = "default",
 
     setup_logging(log_config(ctx), "supervisor", "status")
     try:
-        rows = fleet_status(NetworkConfig(connect=connect, fleet=fleet), listen_s)
+        if secrets is None and not insecure:
+            raise fail("status: give the fleet's --secrets DIR (its supervisor's identity "
+                       "reads the tokens), or --insecure")
+        rows = fleet_status(NetworkConfig(connect=connect, fleet=fleet, secrets=secrets,
+                                          identity=None if insecure else "supervisor",
+                                          zenoh_config=zenoh_config), listen_s)
     except ValidationError as exc:
         raise fail(format_validation_error("command line", exc)) from exc
+    except (ValueError, RuntimeError) as exc:  # unreadable secrets; a refused session
+        raise fail(f"status: {str(exc).split(' at /')[0]}") from exc
     t = Table(title=f"fleet '{fleet}' via {', '.join(connect)}: {len(rows)} live processes")
     for col in ("role", "id", "last tick"):
         t.add_column(col)

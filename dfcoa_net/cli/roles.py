@@ -16,10 +16,13 @@ from dfcoa_net.cli.app import (
     AgentsOpt,
     ConnectOpt,
     FleetOpt,
+    InsecureOpt,
     ModeOpt,
     ScenarioOpt,
+    SecretsOpt,
     SeedOpt,
     SpeedOpt,
+    ZenohConfigOpt,
     app,
     fail,
     fleet_overrides,
@@ -32,6 +35,8 @@ from dfcoa_net.logs import setup_logging
 
 LeaseOpt = Annotated[float, typer.Option(min=0.2, max=60, help="Zenoh lease in seconds: a "
                                           "link silent this long is dead.")]
+IdentityOpt = Annotated[str | None, typer.Option(
+    help="This process's identity in --secrets (default: its role's, e.g. agent-3).")]
 SupervisorOpt = Annotated[str | None, typer.Option(
     hidden=True, help="The id of the supervisor that started this process (it stops when that "
     "supervisor's token has gone).")]
@@ -48,14 +53,25 @@ def _exit(rc: int) -> NoReturn:
     os._exit(rc)
 
 
+def _security(secrets: Path | None, identity: str | None, insecure: bool,
+              zenoh_config: Path | None) -> dict:
+    """The NetworkConfig fields of the security options: credentials, or --insecure."""
+    if insecure and secrets is not None:
+        raise fail("--insecure: cannot go with --secrets")
+    if not insecure and secrets is None:
+        raise fail("give the fleet's --secrets DIR (dfcoa-net secrets init), or --insecure")
+    return {"secrets": secrets, "identity": None if insecure else identity,
+            "zenoh_config": zenoh_config}
+
+
 def _setup(ctx: typer.Context, role: str, ident, scenario: str, agents: int | None,
            seed: int | None, connect: list[str], fleet: str, supervisor: str | None,
-           lease_s: float):
+           lease_s: float, security: dict):
     setup_logging(log_config(ctx), role, ident)
     sc, grid = load(scenario, fleet_overrides(agents, seed))
     try:
         net = NetworkConfig(connect=connect, fleet=fleet, supervisor=supervisor, lease_s=lease_s,
-                            telemetry_interval_s=sc.soak.interval_s)
+                            telemetry_interval_s=sc.soak.interval_s, **security)
     except ValidationError as exc:
         raise fail(format_validation_error("command line", exc)) from exc
     return sc, grid, net
@@ -65,12 +81,15 @@ def _setup(ctx: typer.Context, role: str, ident, scenario: str, agents: int | No
 def world(ctx: typer.Context, connect: ConnectOpt, scenario: ScenarioOpt = "scenario1",
           agents: AgentsOpt = None, fleet: FleetOpt = "default", mode: ModeOpt = Mode.lockstep,
           speed: SpeedOpt = 1.0, seed: SeedOpt = None, supervisor: SupervisorOpt = None,
-          lease_s: LeaseOpt = 1.0) -> None:
+          lease_s: LeaseOpt = 1.0,
+          secrets: SecretsOpt = None, identity: IdentityOpt = None, insecure: InsecureOpt = False,
+          zenoh_config: ZenohConfigOpt = None) -> None:
     """The world server: clock, kinematics, collisions, LiDAR and odometry of every UGV."""
     from dfcoa_net.world.process import run_world
 
     sc, grid, net = _setup(ctx, "world", 0, scenario, agents, seed, connect, fleet, supervisor,
-                           lease_s)
+                           lease_s,
+                           _security(secrets, identity or "world", insecure, zenoh_config))
     _exit(run_world(sc, grid, net, mode, speed))
 
 
@@ -80,12 +99,17 @@ def leader(ctx: typer.Context, connect: ConnectOpt, scenario: ScenarioOpt = "sce
            seed: SeedOpt = None, supervisor: SupervisorOpt = None, lease_s: LeaseOpt = 1.0,
            standby: Annotated[bool, typer.Option(
                help="Hot standby: follow the primary's VL state and take over from it when "
-               "its liveliness token goes away.")] = False) -> None:
+               "its liveliness token goes away.")] = False,
+           secrets: SecretsOpt = None, identity: IdentityOpt = None, insecure: InsecureOpt = False,
+           zenoh_config: ZenohConfigOpt = None) -> None:
     """The virtual leader: plans with improved A*, follows with pure pursuit, broadcasts VL."""
     from dfcoa_net.leader.process import run_leader
 
     sc, grid, net = _setup(ctx, "leader", "standby" if standby else "primary", scenario, agents,
-                           seed, connect, fleet, supervisor, lease_s)
+                           seed, connect, fleet, supervisor, lease_s,
+                           _security(secrets, identity or (
+                               "leader-standby" if standby else "leader"), insecure,
+                               zenoh_config))
     _exit(run_leader(sc, grid, net, mode, standby=standby))
 
 
@@ -100,12 +124,15 @@ def agent(ctx: typer.Context, connect: ConnectOpt,
           )] = None,
           resume: Annotated[bool, typer.Option(
               help="Start from --checkpoint instead of the initial pose (after a restart).")
-          ] = False) -> None:
+          ] = False,
+          secrets: SecretsOpt = None, identity: IdentityOpt = None, insecure: InsecureOpt = False,
+          zenoh_config: ZenohConfigOpt = None) -> None:
     """One UGV: its own MCL, neighbour detection, formation law and VFH* safety layer."""
     from dfcoa_net.agents.process import run_agent
 
     sc, grid, net = _setup(ctx, "agent", id, scenario, agents, seed, connect, fleet, supervisor,
-                           lease_s)
+                           lease_s,
+                           _security(secrets, identity or f"agent-{id}", insecure, zenoh_config))
     if id > sc.formation.n_agents:
         raise fail(f"--id {id}: the fleet has {sc.formation.n_agents} agents")
     if resume and checkpoint is None:
@@ -125,12 +152,14 @@ def record(ctx: typer.Context, connect: ConnectOpt,
            soak: Annotated[bool, typer.Option(
                help="A soak's recorder: MCAP segments, latency.hlog, laps.csv, events.csv, "
                     "messages.csv; nothing kept per tick.")] = False,
-           ) -> None:
+           secrets: SecretsOpt = None, identity: IdentityOpt = None, insecure: InsecureOpt = False,
+           zenoh_config: ZenohConfigOpt = None) -> None:
     """The recorder: keeps what the fleet publishes and writes the run directory at the end."""
     from dfcoa_net.recorder.process import run_recorder
 
     sc, grid, net = _setup(ctx, "recorder", 0, scenario, agents, seed, connect, fleet,
-                           supervisor, lease_s)
+                           supervisor, lease_s,
+                           _security(secrets, identity or "recorder", insecure, zenoh_config))
     _exit(run_recorder(sc, grid, net, out, mode, plots=plots, resume=resume, soak=soak))
 
 
@@ -142,13 +171,35 @@ def router(
     connect: Annotated[list[str] | None, typer.Option(
         help="Another host's router to link to (repeatable).")] = None,
     lease_s: LeaseOpt = 1.0,
+    secrets: SecretsOpt = None,
+    name: Annotated[str | None, typer.Option(
+        help="This router's name in --secrets (its certificate for tls/ endpoints, its "
+        "credentials for --connect).")] = None,
+    insecure: InsecureOpt = False,
+    zenoh_config: ZenohConfigOpt = None,
 ) -> None:
-    """Run this host's Zenoh router (router mode of the Python library) until Ctrl-C."""
+    """Run this host's Zenoh router (router mode of the Python library) until Ctrl-C: it checks
+    every session's credentials and applies the fleet's access control (--secrets)."""
+    from dfcoa_net.net.acl import router_identity
     from dfcoa_net.router.process import run_router
 
     setup_logging(log_config(ctx), "router", 0)
+    wide = [e for e in listen if not _loopback(e)]
+    if wide and secrets is None:
+        raise fail(f"--listen {wide[0]}: a router reachable beyond this host must check "
+                   "credentials: give --secrets DIR (dfcoa-net secrets init)")
+    sec = _security(secrets, None if name is None else router_identity(name), insecure,
+                    zenoh_config)
     try:
-        net = NetworkConfig(listen=listen, connect=connect or [], lease_s=lease_s)
+        net = NetworkConfig(listen=listen, connect=connect or [], lease_s=lease_s, **sec)
         _exit(run_router(net))
-    except (ValidationError, ValueError) as exc:
+    except ValidationError as exc:
+        raise fail(format_validation_error("command line", exc)) from exc
+    except (ValueError, RuntimeError) as exc:  # bad secrets; a listener zenoh refused
         raise fail(str(exc)) from exc
+
+
+def _loopback(endpoint: str) -> bool:
+    """tcp/127.0.0.1:7447, tls/localhost:7447, tcp/[::1]:7447: reachable from this host only."""
+    host = endpoint.partition("/")[2].rpartition(":")[0].strip("[]")
+    return host in ("localhost", "::1") or host.startswith("127.")

@@ -72,6 +72,11 @@ def all_cmds(fleet: str) -> str:
     return f"{_base(fleet)}/ugv/*/cmd"
 
 
+def all_sensors(fleet: str) -> str:
+    """What the world publishes: every agent's sensors."""
+    return f"{_base(fleet)}/ugv/*/sensors"
+
+
 def all_status(fleet: str) -> str:
     return f"{_base(fleet)}/ugv/*/status"
 
@@ -94,6 +99,14 @@ def telemetry(fleet: str, source: str, kind: str) -> str:
 
 def all_telemetry(fleet: str, kind: str) -> str:
     return f"{_base(fleet)}/telemetry/*/{kind}"
+
+
+def telemetry_of_prefix(fleet: str, prefix: str) -> str:
+    """Both telemetry keys of every source whose name starts with ``prefix`` (the supervisors:
+    ``supervisor-<host>-<pid>``); ``$*`` is Zenoh's wildcard inside one chunk."""
+    if not _FLEET.match(prefix):
+        raise KeyExprError(f"telemetry prefix {prefix!r}: a word")
+    return f"{_base(fleet)}/telemetry/{prefix}$*/*"
 
 
 def parse_telemetry(key: str, fleet: str) -> str | None:

@@ -20,11 +20,14 @@ import logging
 import os
 import threading
 from collections.abc import Callable
+from pathlib import Path
 
+import json5
 import zenoh
 
-from dfcoa_net.config import NetworkConfig
+from dfcoa_net.config import ConfigError, NetworkConfig
 from dfcoa_net.net import keys
+from dfcoa_net.net.secrets import FleetSecrets, redacted
 from dfcoa_net.net.seqbook import SeqBook, stamp
 
 _log = logging.getLogger("dfcoa.session")
@@ -55,7 +58,52 @@ def zenoh_config(net: NetworkConfig, mode: str = "client") -> zenoh.Config:
         cfg.insert_json5("adminspace/enabled", "true")
         cfg.insert_json5("adminspace/permissions/read", "true")
         cfg.insert_json5("adminspace/permissions/write", "false")
+    if net.secrets is not None:
+        tls = any(e.startswith("tls/") for e in [*net.connect, *net.listen])
+        for path, value in FleetSecrets.load(net.secrets).settings(net.identity, mode,
+                                                                   tls).items():
+            cfg.insert_json5(path, json.dumps(value))
+    if net.zenoh_config is not None:
+        for path, value in operator_settings(net.zenoh_config).items():
+            cfg.insert_json5(path, json.dumps(value))
     return cfg
+
+
+def operator_settings(path: Path) -> dict:
+    """The settings an operator's Zenoh configuration file (JSON5) makes, as ``insert_json5``
+    paths: every leaf the file writes (zenoh itself checks the file first; ``json5`` reads
+    which keys it wrote, so a value that equals Zenoh's default still wins over ours)."""
+    try:
+        zenoh.Config.from_file(str(path))
+        theirs = json5.loads(Path(path).read_text())
+    except OSError as exc:
+        raise ConfigError(f"{path}: {exc.strerror}") from None
+    except Exception as exc:  # noqa: BLE001 - zenoh's ZError or json5's: the file's fault
+        reason = str(exc).split(" at /")[0]
+        raise ConfigError(f"{path}: not a Zenoh configuration: {reason}") from None
+    if not isinstance(theirs, dict):
+        raise ConfigError(f"{path}: not a Zenoh configuration: an object is needed")
+    out: dict = {}
+
+    def walk(mine: dict, prefix: str) -> None:
+        for k, v in mine.items():
+            if isinstance(v, dict) and v:
+                walk(v, f"{prefix}{k}/")
+            else:
+                out[f"{prefix}{k}"] = v
+
+    walk(theirs, "")
+    return out
+
+
+def effective_config(net: NetworkConfig, mode: str) -> dict:
+    """The whole Zenoh configuration a process of ``net`` runs with, passwords removed: what
+    the run directory shows as enforced."""
+    return redacted(json.loads(str(zenoh_config(net, mode))))
+
+
+class SessionError(RuntimeError):
+    """A session that could not be opened: no router there, or credentials refused."""
 
 
 class StampedPublisher:
@@ -81,7 +129,14 @@ class FleetSession:
     def __init__(self, net: NetworkConfig, mode: str = "client", name: str = "process"):
         self.net = net
         self.fleet = keys.check_fleet(net.fleet)
-        self.session = zenoh.open(zenoh_config(net, mode))
+        try:
+            self.session = zenoh.open(zenoh_config(net, mode))
+        except zenoh.ZError as exc:
+            where = ", ".join(net.listen if mode == "router" else net.connect)
+            raise SessionError(f"no Zenoh session via {where}: "
+                               + ("nobody listens there, or it refused this process's "
+                                  "credentials" if mode == "client" else
+                                  str(exc).split(" at /")[0])) from None
         self._entities: list = []
         self._closed = False
         # this incarnation's publisher name in every stamp (a restart is a new publisher)

@@ -23,11 +23,13 @@ from dfcoa_net.state import Event
 
 
 def endpoint_port(endpoint: str) -> tuple[str, int]:
-    """("127.0.0.1", 7447) from "tcp/127.0.0.1:7447"."""
+    """("127.0.0.1", 7447) from "tcp/127.0.0.1:7447" (or tls/: the proxy forwards the bytes
+    of a TLS link as they are)."""
     proto, _, addr = endpoint.partition("/")
     host, _, port = addr.rpartition(":")
-    if proto != "tcp" or not host or not port.isdigit():
-        raise ValueError(f"{endpoint!r}: link faults need a tcp/HOST:PORT router endpoint")
+    if proto not in ("tcp", "tls") or not host or not port.isdigit():
+        raise ValueError(f"{endpoint!r}: link faults need a tcp/ or tls/HOST:PORT router "
+                         "endpoint")
     return host, int(port)
 
 
@@ -69,7 +71,10 @@ class FaultRunner:
             proxy = LinkProxy(host, port, seed=self._seed + len(self.proxies))
             proxy.start()
             self.proxies[name] = proxy
-        return self.proxies[name].endpoint
+        # the proxy listens on loopback (which the fleet's certificates name) with the
+        # router's scheme
+        return self._router.partition("/")[0] + "/" + self.proxies[name].endpoint.partition(
+            "/")[2]
 
     @property
     def sim_time_s(self) -> float | None:

@@ -68,6 +68,40 @@ class Selection:
 
 
 @dataclass(frozen=True)
+class Security:
+    """How the fleet is secured (docs/design.md section 13): by default a private secrets
+    directory made for this run (credentials per process, the router's access control);
+    ``secrets``: the fleet's own (``dfcoa-net secrets init``, several hosts); ``tls``: every
+    link of this host over mutual TLS; ``insecure``: none of it; ``zenoh_config``: an
+    operator's Zenoh settings over the generated ones."""
+
+    insecure: bool = False
+    secrets: Path | None = None
+    tls: bool = False
+    zenoh_config: Path | None = None
+
+
+def _check_security(sec: Security | None, fleet: str, n_agents: int,
+                    connect: str | None) -> None:
+    from dfcoa_net.net.secrets import FleetSecrets
+    from dfcoa_net.net.session import operator_settings
+
+    sec = sec or Security()
+    if sec.insecure and (sec.secrets is not None or sec.tls):
+        raise ValueError("--insecure: cannot go with --secrets or --tls")
+    if connect is not None and not sec.insecure and sec.secrets is None:
+        raise ValueError(f"--connect {connect}: a fleet's router checks credentials: give the "
+                         "fleet's --secrets DIR (dfcoa-net secrets init), or --insecure")
+    if sec.tls and connect is not None:
+        raise ValueError("--tls: applies to the router up starts; with --connect, give a tls/ "
+                         "endpoint")
+    if sec.secrets is not None:
+        FleetSecrets.load(sec.secrets).check(fleet, n_agents)
+    if sec.zenoh_config is not None:
+        operator_settings(sec.zenoh_config)
+
+
+@dataclass(frozen=True)
 class RunRequest:
     """Everything ``run_fleet`` needs; ``scenario_file`` is ``run_dir/scenario.toml``."""
 
@@ -81,6 +115,7 @@ class RunRequest:
     standby: bool = False
     log: LogConfig = field(default_factory=LogConfig)
     soak: bool = False  # a soak (docs/design.md section 12): segmented, bounded recording
+    security: Security = field(default_factory=lambda: Security())
 
     @property
     def scenario_file(self) -> Path:
@@ -95,7 +130,8 @@ def resolve_request(scenario: Scenario, grid: OccupancyGrid, run_dir: Path, *,
                     mode: Mode = Mode.lockstep, speed: float = 1.0, fleet: str = "default",
                     connect: str | None = None, only: str | None = None,
                     standby: bool = False, log: LogConfig | None = None,
-                    force: bool = False, soak: bool = False) -> RunRequest:
+                    force: bool = False, soak: bool = False,
+                    security: Security | None = None) -> RunRequest:
     """Validate a run and create its run directory; raises ``StartPoseError``,
     ``PlanningError`` or ``ValueError`` (with a one-line message) before touching the disk.
     ``force``: start a fleet even where this machine's memory looks too small for it."""
@@ -114,9 +150,10 @@ def resolve_request(scenario: Scenario, grid: OccupancyGrid, run_dir: Path, *,
     if not (math.isfinite(speed) and 0.01 <= speed <= 1000):
         raise ValueError(f"--speed {speed}: a realtime speed-up in [0.01, 1000]")
     if connect is not None and FaultTimeline.link_targets(list(scenario.faults)) and (
-            not connect.startswith("tcp/")):
+            not connect.startswith(("tcp/", "tls/"))):
         raise ValueError(f"--connect {connect}: link faults (delay, partition, reset) need a "
-                         "tcp/HOST:PORT router endpoint")
+                         "tcp/ or tls/HOST:PORT router endpoint")
+    _check_security(security, fleet, scenario.formation.n_agents, connect)
     _check_run_dir(run_dir, disk_needed_mb(scenario, soak))
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -124,7 +161,8 @@ def resolve_request(scenario: Scenario, grid: OccupancyGrid, run_dir: Path, *,
     except OSError as exc:
         raise ValueError(f"--out {run_dir}: {exc.strerror}") from exc
     return RunRequest(scenario, run_dir, mode, speed, fleet, connect,
-                      sel if only else None, standby, log or LogConfig(), soak)
+                      sel if only else None, standby, log or LogConfig(), soak,
+                      security or Security())
 
 
 def available_memory_mb() -> float | None:

@@ -36,11 +36,13 @@ from dfcoa_net.config import Mode, NetworkConfig
 from dfcoa_net.fleet import warm_kernels
 from dfcoa_net.metrics.verdict import verdict_line
 from dfcoa_net.net import keys
+from dfcoa_net.net.acl import identity_of
 from dfcoa_net.net.gate import Horizon
 from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.ops.fault_runner import FaultRunner
 from dfcoa_net.ops.procs import Proc, ProcessGroup, free_port
 from dfcoa_net.ops.request import RunRequest
+from dfcoa_net.ops.security import RunSecurity
 from dfcoa_net.rundir.files import EXIT_DISK_FULL
 
 # a role's liveliness token (role, id) per process name (a router's is outside the fleet)
@@ -106,7 +108,9 @@ class Supervisor:
         self.group = ProcessGroup(req.run_dir, req.log)
         self.shell: ProcessShell | None = None
         self.world: Proc | None = None
-        self.endpoint = req.connect or f"tcp/127.0.0.1:{free_port()}"
+        # the secrets every process is handed: the fleet's, or made for this run in configure
+        self.security = RunSecurity(req.security)
+        self.endpoint = req.connect or f"{self.security.scheme}/127.0.0.1:{free_port()}"
         # a soak's kills are brought back by the restart policy (revive), like a crash
         self.faults = FaultRunner(list(self.sc.faults), self.endpoint, self.sc.dt_s, self.group,
                                   lambda name: self.start(name, resume=True), echo, self.sc.seed,
@@ -124,10 +128,10 @@ class Supervisor:
     def args_for(self, name: str, resume: bool) -> list[str]:
         lease = ["--lease-s", f"{self.net.lease_s:g}"]
         if name == "router":
-            return ["router", "--listen", self.endpoint, *lease]
+            return ["router", "--listen", self.endpoint, *lease, *self.security.router_args()]
         common = ["--connect", self.faults.endpoint_for(name), "--fleet", self.req.fleet,
                   "--scenario", str(self.req.scenario_file), "--mode", self.req.mode.value,
-                  "--supervisor", self.ident, *lease]
+                  "--supervisor", self.ident, *lease, *self.security.args(identity_of(name))]
         if name == "recorder":
             return ["record", *common, "--out", str(self.req.run_dir),
                     *(["--resume"] if resume else []), *(["--soak"] if self.req.soak else [])]
@@ -195,6 +199,13 @@ class Supervisor:
 
     # ------------------------------------------------------------------ phases
     def configure(self) -> int | None:
+        self.security.prepare(self.req.fleet, self.sc.formation.n_agents)
+        self.net = self.security.net_for(self.net, "supervisor")
+        if self.security.dir is None:
+            self.echo("warning: --insecure: no credentials, no access control; any process "
+                      f"that reaches {self.endpoint} can read and write every topic")
+        if self.req.connect is None:  # what the router this run starts enforces
+            self.security.write_router_config(self.req.run_dir, self.req.fleet, self.endpoint)
         took = warm_kernels()
         if took > 2.0:
             self.echo(f"compiled the numba kernels in {took:.1f} s (cached from now on)")
@@ -328,6 +339,7 @@ class Supervisor:
             self.shell.__exit__(None, None, None)
         self.group.stop_all()
         self.faults.close()
+        self.security.close()
 
     def _wait(self, pred, step_s: float = 0.05) -> bool:
         """Poll ``pred`` (and the processes) up to the start-up timeout."""

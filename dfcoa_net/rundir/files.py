@@ -33,16 +33,17 @@ def default_run_dir(scenario_name: str, root: str | Path = "runs") -> Path:
     return Path(root) / f"{stamp}-{scenario_name}"
 
 
-def write_atomic(path: Path, data: str | bytes) -> None:
+def write_atomic(path: Path, data: str | bytes, private: bool = False) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename: a kill at any instant
     leaves the old file or the new one, never half of one. No fsync: a power cut is not in the
-    fault model, and a sync every few ticks would stall the control loop."""
+    fault model, and a sync every few ticks would stall the control loop. ``private``: the
+    file is created readable by its owner only (mode 0600, a secret), never wider first."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    if isinstance(data, bytes):
-        tmp.write_bytes(data)
-    else:
-        tmp.write_text(data)
+    raw = data.encode() if isinstance(data, str) else data
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600 if private else 0o644)
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(raw)
     os.replace(tmp, path)
 
 

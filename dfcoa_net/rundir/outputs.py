@@ -20,14 +20,20 @@ from dfcoa_net.recording import Recording
 from dfcoa_net.rundir.files import load_recording, save_recording, scenario_toml, write_atomic
 from dfcoa_net.rundir.report import render_markdown
 
+INSECURE_NOTE = ("## Security\n\nThis fleet ran with `--insecure`: no credentials and no "
+                 "access control; any process that reached its router could read and write "
+                 "every topic (docs/design.md section 13).\n")
+
 
 def write_outputs(rec: Recording, grid: OccupancyGrid, scenario: Scenario, run_dir: Path,
-                  plots: bool = True, invalid_messages: int = 0) -> dict:
-    """metrics.json, report.md and plots/ from a recording; returns the metrics."""
+                  plots: bool = True, invalid_messages: int = 0, insecure: bool = False) -> dict:
+    """metrics.json, report.md and plots/ from a recording; returns the metrics. ``insecure``:
+    the report says that the fleet ran without credentials."""
     metrics, series = run_metrics(rec, grid, scenario, invalid_messages=invalid_messages)
     write_atomic(run_dir / "metrics.json", json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    extra = [fault_markdown(metrics["faults"])] if metrics.get("faults") else []
     write_atomic(run_dir / "report.md", render_markdown(
-        metrics, [fault_markdown(metrics["faults"])] if metrics.get("faults") else None))
+        metrics, extra + [INSECURE_NOTE] if insecure else extra or None))
     if plots:
         from dfcoa_net.rundir.plots import write_plots  # matplotlib: only when drawing
 
