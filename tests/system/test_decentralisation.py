@@ -31,7 +31,7 @@ def test_each_agent_session_subscribes_to_exactly_its_two_topics(tmp_path):
         proc = subprocess.Popen(
             [sys.executable, "-m", "dfcoa_net.cli", "up", "--agents", "4", "--scenario",
              str(slow_scenario1(tmp_path)), "--fleet", FLEET, "--connect", router.endpoint,
-             "--out", str(run)], cwd=tmp_path, stdout=subprocess.PIPE,
+             "--insecure", "--out", str(run)], cwd=tmp_path, stdout=subprocess.PIPE,
             stderr=subprocess.PIPE, text=True)
         with FleetSession(NetworkConfig(connect=[router.endpoint], fleet=FLEET)) as probe:
             session = probe.session

@@ -210,9 +210,9 @@ def test_a_process_stops_when_its_supervisor_token_goes(tmp_path):
         boss.declare_alive("supervisor", "boss-1")
         env = {k: v for k, v in os.environ.items() if k != "DFCOA_PARENT_PID"}
         agent = subprocess.Popen(
-            [sys.executable, "-m", "dfcoa_net.cli", "agent", "--id", "1", "--connect",
-             router.endpoint, "--fleet", "watchdog", "--supervisor", "boss-1"], cwd=tmp_path,
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            [sys.executable, "-m", "dfcoa_net.cli", "agent", "--id", "1", "--insecure",
+             "--connect", router.endpoint, "--fleet", "watchdog", "--supervisor", "boss-1"],
+            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         seen: set = set()
         with FleetSession(net) as probe:
             probe.watch_alive(lambda r, i, up: seen.add((r, i, up)))
@@ -302,7 +302,7 @@ def test_agents_gone_is_not_a_success(tmp_path):
     host dies (its supervisor SIGKILLed takes its agents along). The world runs on alone to the
     goal: no false green, and no 5 s wait per tick for tokens without traffic."""
     router = RouterProc(free_port())
-    common = ["--fleet", "gone", "--connect", router.endpoint]
+    common = ["--fleet", "gone", "--connect", router.endpoint, "--insecure"]
     host1 = _popen("up", *common, "--only", "world,leader,recorder", "--out",
                    str(tmp_path / "host1"), cwd=tmp_path)
     host2 = _popen("up", *common, "--only", "agents:1-4", "--out", str(tmp_path / "host2"),
@@ -338,7 +338,8 @@ def test_forged_truth_frames_make_the_verdict_fail(tmp_path):
     router = RouterProc(free_port())
     fleet = "forged"
     try:
-        up = _popen("up", "--fleet", fleet, "--connect", router.endpoint, "--out",
+        up = _popen("up", "--fleet", fleet, "--connect", router.endpoint, "--insecure",
+                    "--out",
                     str(tmp_path / "up"), cwd=tmp_path)
         try:
             ticks: list[int] = []

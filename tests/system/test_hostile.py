@@ -16,7 +16,7 @@ from netutil import RouterProc, free_port, run_cli, wait_for
 
 from dfcoa_net.config import NetworkConfig
 from dfcoa_net.net import keys, messages
-from dfcoa_net.net.session import FleetSession
+from dfcoa_net.net.session import FleetSession, SessionError
 from dfcoa_net.state import Clock, Command, SensorFrame, TruthFrame, VLState
 
 FLEET = "hostile"
@@ -71,34 +71,65 @@ def _implausible_messages(now: int) -> dict[str, bytes]:
     }
 
 
+def _secured_router(tmp_path, n_agents: int = 4):
+    """A router with the fleet's secrets (dfcoa-net secrets init), and the directory."""
+    secrets = tmp_path / "secrets"
+    made = run_cli("secrets", "init", str(secrets), "--agents", str(n_agents), "--fleet", FLEET,
+                   cwd=tmp_path)
+    assert made.returncode == 0, made.stderr
+    return RouterProc(free_port(), secrets=secrets, fleet=FLEET), secrets
+
+
 @pytest.mark.slow
-def test_garbage_on_every_topic_changes_nothing(tmp_path):
-    router = RouterProc(free_port())
+@pytest.mark.parametrize("who", ["outsider", "agent2"])
+def test_garbage_on_every_topic_changes_nothing(tmp_path, who):
+    """``outsider``: an --insecure fleet, the hostile session has no credentials (today's
+    defence: decoding, limits, the freshness gate). ``agent2``: a secured fleet; an outsider
+    opens no session at all, and a session holding agent 2's genuine credentials sends the
+    same garbage on every topic, those of its grant (its command, status, telemetry and token)
+    reaching the world and the recorder, the rest stopped by the router."""
+    if who == "outsider":
+        router, secrets = RouterProc(free_port()), None
+        security = ["--insecure"]
+        hostile = NetworkConfig(connect=[router.endpoint], fleet=FLEET)
+    else:
+        router, secrets = _secured_router(tmp_path)
+        security = ["--secrets", str(secrets)]
+        hostile = NetworkConfig(connect=[router.endpoint], fleet=FLEET, secrets=secrets,
+                                identity="agent-2")
     topics = [keys.clock(FLEET), keys.truth(FLEET), keys.vl_state(FLEET), keys.vl_plan(FLEET),
               *(f(FLEET, i) for i in (1, 2, 3, 4, 99) for f in (keys.sensors, keys.cmd,
-                                                                 keys.status))]
+                                                                 keys.status)),
+              keys.telemetry(FLEET, "agent2", "hdr"), keys.telemetry(FLEET, "agent2", "seqs")]
     sent = 0
     try:
         up = subprocess.Popen(
             [sys.executable, "-m", "dfcoa_net.cli", "up", "--agents", "4", "--scenario",
-             "scenario1", "--fleet", FLEET, "--connect", router.endpoint, "--out",
+             "scenario1", "--fleet", FLEET, "--connect", router.endpoint, *security, "--out",
              str(tmp_path / "up")], cwd=tmp_path, stdout=subprocess.PIPE,
             stderr=subprocess.PIPE, text=True)
         try:
+            if secrets is not None:  # no credentials: no session with the fleet's router
+                with pytest.raises(SessionError):
+                    FleetSession(NetworkConfig(connect=[router.endpoint], fleet=FLEET))
             ticks: list[int] = []
-            with FleetSession(NetworkConfig(connect=[router.endpoint], fleet=FLEET)) as fs:
-                def on_clock(_key: str, payload: bytes) -> None:
+            with FleetSession(hostile) as fs:
+                # agent 2 may not hear the clock: it follows the ticks of the VL state
+                heard = "clock" if secrets is None else "vl_state"
+
+                def on_tick(_key: str, payload: bytes) -> None:
                     try:  # our own garbage comes back on this topic too
-                        ticks.append(messages.decode("clock", payload).tick)
+                        ticks.append(messages.decode(heard, payload).tick)
                     except messages.DecodeError:
                         pass
 
-                fs.subscribe(keys.clock(FLEET), on_clock)
+                fs.subscribe(getattr(keys, heard)(FLEET), on_tick)
                 assert wait_for(lambda: bool(ticks) and ticks[-1] >= 50, timeout_s=300)
                 pubs = {t: fs.publisher(t) for t in topics}
                 rng = np.random.default_rng(0)
                 old = _old_tick_messages()
                 fs.declare_alive("agent", 3)  # a duplicate token of a live agent
+                fs.declare_alive("agent", 2)  # and of its own identity's agent
                 for _round in range(15):
                     if up.poll() is not None:
                         break
@@ -128,9 +159,14 @@ def test_garbage_on_every_topic_changes_nothing(tmp_path):
                 "collisions", "ticks", "time_to_goal_s"):
         assert got[key] == pytest.approx(want[key], abs=1e-9), key
     assert got["invalid_messages"] > 0  # the recorder's own count, in metrics.json
+    assert ("--insecure" in (tmp_path / "up" / "report.md").read_text()) is (secrets is None)
     logs = tmp_path / "up" / "logs"
+    # each process's own count: nothing else in the system holds it (the recorder's is in
+    # metrics.json above). Agent 2's identity reaches only the world (its command) and the
+    # recorder: the others never see its garbage.
+    reached = ("world", "recorder") if secrets is not None else (
+        "world", "leader", "agent1", "agent2", "agent3", "agent4", "recorder")
     for name in ("world", "leader", "agent1", "agent2", "agent3", "agent4", "recorder"):
-        # each process's own count: nothing else in the system holds it (the recorder's is
-        # in metrics.json above)
         counts = re.findall(r" dropped (\d+) invalid messages", (logs / f"{name}.log").read_text())
-        assert counts and int(counts[-1]) > 0, name
+        dropped = int(counts[-1]) if counts else 0
+        assert (dropped > 0) is (name in reached), (name, dropped)

@@ -31,9 +31,10 @@ def _clear_error(res: subprocess.CompletedProcess, *needles: str) -> str:
 
 ROLE_COMMANDS = [
     ["validate"], ["simulate"], ["up"],
-    ["world", "--connect", "tcp/127.0.0.1:1"], ["leader", "--connect", "tcp/127.0.0.1:1"],
-    ["agent", "--id", "1", "--connect", "tcp/127.0.0.1:1"],
-    ["record", "--connect", "tcp/127.0.0.1:1", "--out", "rec"],
+    ["world", "--insecure", "--connect", "tcp/127.0.0.1:1"],
+    ["leader", "--insecure", "--connect", "tcp/127.0.0.1:1"],
+    ["agent", "--insecure", "--id", "1", "--connect", "tcp/127.0.0.1:1"],
+    ["record", "--insecure", "--connect", "tcp/127.0.0.1:1", "--out", "rec"],
 ]
 
 
@@ -137,8 +138,49 @@ def test_infinite_speed(tmp_path):
     assert "--speed" in res.stdout + res.stderr and not (tmp_path / "run").exists()
 
 
-def test_link_faults_need_a_tcp_router(tmp_path):
-    _clear_error(run_cli("up", "--connect", "tls/127.0.0.1:7447", "--fault",
+def test_link_faults_need_a_tcp_or_tls_router(tmp_path):
+    _clear_error(run_cli("up", "--connect", "udp/127.0.0.1:7447", "--insecure", "--fault",
                          "delay:agent1=100ms@1s+2s", "--out", str(tmp_path / "run"),
-                         cwd=tmp_path), "tcp/HOST:PORT")
+                         cwd=tmp_path), "tcp/ or tls/HOST:PORT")
     assert not (tmp_path / "run").exists()
+
+
+# --------------------------------------------------------------------------- security
+def test_another_router_needs_the_fleets_secrets_or_insecure(tmp_path):
+    out = _clear_error(run_cli("up", "--connect", "tcp/127.0.0.1:7447", "--out",
+                               str(tmp_path / "run"), cwd=tmp_path), "--secrets", "--insecure")
+    assert "credentials" in out and not (tmp_path / "run").exists()
+
+
+def test_a_router_reachable_from_other_hosts_needs_credentials(tmp_path):
+    _clear_error(run_cli("router", "--listen", "tcp/0.0.0.0:7447", "--insecure", cwd=tmp_path),
+                 "tcp/0.0.0.0:7447", "--secrets")
+    _clear_error(run_cli("router", "--listen", "tcp/127.0.0.1:7447", cwd=tmp_path),
+                 "--secrets", "--insecure")
+
+
+def test_secrets_of_another_fleet_or_size_are_refused(tmp_path):
+    assert run_cli("secrets", "init", str(tmp_path / "s"), "--agents", "2", "--fleet", "f1",
+                   cwd=tmp_path).returncode == 0
+    for extra, needle in ((["--fleet", "f2"], "fleet 'f1'"), (["--agents", "4"], "2 agents")):
+        _clear_error(run_cli("up", "--secrets", str(tmp_path / "s"), "--fleet", "f1", *extra,
+                             "--out", str(tmp_path / "run"), cwd=tmp_path), needle)
+    _clear_error(run_cli("secrets", "init", str(tmp_path / "s"), "--agents", "2",
+                         cwd=tmp_path), "not empty")
+    _clear_error(run_cli("up", "--secrets", str(tmp_path / "nothing"), "--out",
+                         str(tmp_path / "run"), cwd=tmp_path), "fleet.json")
+    _clear_error(run_cli("up", "--secrets", str(tmp_path / "s"), "--insecure", "--out",
+                         str(tmp_path / "run"), cwd=tmp_path), "--insecure")
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_bad_zenoh_config_file_names_itself(tmp_path):
+    bad = tmp_path / "z.json5"
+    bad.write_text("{ transport: { nonsense: 1 } }")
+    _clear_error(run_cli("up", "--zenoh-config", str(bad), "--out", str(tmp_path / "run"),
+                         cwd=tmp_path), str(bad), "nonsense")
+    assert not (tmp_path / "run").exists()
+
+
+def test_status_needs_credentials(tmp_path):
+    _clear_error(run_cli("status", "--connect", "tcp/127.0.0.1:1", cwd=tmp_path), "--secrets")

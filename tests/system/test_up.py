@@ -53,12 +53,38 @@ def _differences(a, b, path=""):
         yield path, a, b
 
 
+def _secured_router(run_dir, fleet: str, n_agents: int) -> dict:
+    """What the run's router enforced, from the configuration it ran with (RUN_DIR/zenoh):
+    every identity of the fleet a subject, deny by default, credentials checked; and the
+    run's private secrets are gone once it ended."""
+    cfg = json.loads((run_dir / "zenoh" / "router.json").read_text())
+    acl = cfg["access_control"]
+    assert acl["enabled"] is True and acl["default_permission"] == "deny"
+    users = {u for s in acl["subjects"] for u in s.get("usernames") or []}
+    assert users >= {"world", "leader", "recorder", "supervisor",
+                     *(f"agent-{i}" for i in range(1, n_agents + 1))}
+    assert all(f"dfcoa/{fleet}/" in k or k.startswith("dfcoa-routers")
+               for r in acl["rules"] for k in r["key_exprs"])
+    usrpwd = cfg["transport"]["auth"]["usrpwd"]
+    assert usrpwd["dictionary_file"] and usrpwd["password"] in (None, "(secret)")
+    assert not os.path.exists(usrpwd["dictionary_file"])  # removed with the run
+    assert "Security" not in (run_dir / "report.md").read_text()  # only --insecure says so
+    return cfg
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario", ["scenario1", "scenario2"])
-def test_lockstep_up_equals_simulate(scenario, tmp_path):
+@pytest.mark.parametrize("scenario,links", [("scenario1", "usrpwd"), ("scenario2", "tls")])
+def test_lockstep_up_equals_simulate(scenario, links, tmp_path):
+    """Secured by default (credentials per process, the router's ACL), and over mutual TLS:
+    the figures are the in-process run's, bit for bit."""
     up = run_cli("up", "--agents", "4", "--scenario", scenario, "--out", str(tmp_path / "up"),
-              "--fleet", f"eq-{scenario}", cwd=tmp_path)
+                 "--fleet", f"eq-{scenario}", *(["--tls"] if links == "tls" else []),
+                 cwd=tmp_path)
     assert up.returncode == 0, up.stdout[-3000:] + up.stderr[-3000:]
+    cfg = _secured_router(tmp_path / "up", f"eq-{scenario}", 4)
+    assert cfg["listen"]["endpoints"][0].startswith("tls/" if links == "tls" else "tcp/")
+    if links == "tls":
+        assert cfg["transport"]["link"]["tls"]["enable_mtls"] is True
     sim = run_cli("simulate", scenario, "--out", str(tmp_path / "sim"), "--no-plots", cwd=tmp_path)
     assert sim.returncode == 0, sim.stderr[-2000:]
     a = json.loads((tmp_path / "up" / "metrics.json").read_text())
@@ -99,12 +125,25 @@ def test_lockstep_up_equals_simulate(scenario, tmp_path):
 
 
 @pytest.mark.slow
-def test_two_hosts_two_linked_routers(tmp_path):
-    """Host 1: router A + world, leader, recorder. Host 2: router B (linked to A) + 4 agents."""
-    a = RouterProc(free_port())
-    b = RouterProc(free_port(), ["--connect", a.endpoint])
+def test_two_hosts_two_linked_routers_over_mutual_tls(tmp_path):
+    """Host 1: router A + world, leader, recorder. Host 2: router B + 4 agents. The routers
+    link over mutual TLS with certificates from the fleet's CA (dfcoa-net secrets init), each
+    checking the other's certificate and every client's credentials."""
+    import psutil
+
+    secrets = tmp_path / "secrets"
+    made = run_cli("secrets", "init", str(secrets), "--agents", "4", "--fleet", "twohosts",
+                   "--router", "a=127.0.0.1,localhost", "--router", "b=127.0.0.1,localhost",
+                   cwd=tmp_path)
+    assert made.returncode == 0, made.stderr
+    a_tls = free_port()
+    a = RouterProc(free_port(), ["--listen", f"tls/127.0.0.1:{a_tls}"], secrets=secrets,
+                   name="a", fleet="twohosts")
+    b = RouterProc(free_port(), ["--connect", f"tls/127.0.0.1:{a_tls}"], secrets=secrets,
+                   name="b", fleet="twohosts")
     try:
-        common = ["--agents", "4", "--scenario", "scenario1", "--fleet", "twohosts"]
+        common = ["--agents", "4", "--scenario", "scenario1", "--fleet", "twohosts",
+                  "--secrets", str(secrets)]
         host1 = subprocess.Popen(
             [sys.executable, "-m", "dfcoa_net.cli", "up", *common, "--connect", a.endpoint,
              "--only", "world,leader,recorder", "--out", str(tmp_path / "host1")],
@@ -114,6 +153,14 @@ def test_two_hosts_two_linked_routers(tmp_path):
              "--only", "agents:1-4", "--out", str(tmp_path / "host2")],
             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
+            # the link between the routers: router B's only connection to router A is to its
+            # TLS port (asked of the operating system)
+            def to_a() -> set[int]:
+                return {c.raddr.port for c in psutil.Process(b.proc.pid).net_connections("tcp")
+                        if c.raddr and c.raddr.port in (a.port, a_tls)}
+
+            wait_for(lambda: bool(to_a()), 30.0)
+            linked = to_a()
             out1, err1 = host1.communicate(timeout=TIMEOUT_S)
             out2, err2 = host2.communicate(timeout=TIMEOUT_S)
         finally:
@@ -126,10 +173,11 @@ def test_two_hosts_two_linked_routers(tmp_path):
     finally:
         b.stop()
         a.stop()
+    assert linked == {a_tls}
     assert sorted(p.stem for p in (tmp_path / "host2" / "logs").glob("*.log")) == [
         "agent1", "agent2", "agent3", "agent4"]
     sim = run_cli("simulate", "scenario1", "--out", str(tmp_path / "sim"), "--no-plots",
-               cwd=tmp_path)
+                  cwd=tmp_path)
     assert sim.returncode == 0
     got = json.loads((tmp_path / "host1" / "metrics.json").read_text())
     ref = json.loads((tmp_path / "sim" / "metrics.json").read_text())
