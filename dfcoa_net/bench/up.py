@@ -7,6 +7,11 @@ percentiles and deadline misses (from the run's metrics.json), and the peak resi
 each process. Start-up and speed come from the supervisor's own session: when it saw clock(0)
 and the last clock tick (no log is parsed). The baseline side by side is ``simulate`` of the
 same scenario in this process.
+
+``run_security_bench`` runs the same benchmark with the fleet ``--insecure`` (the baseline),
+secured (credentials per process and the router's access control, the default) and secured
+over mutual TLS, interleaved ``repeat`` times, and ``format_security_bench`` prints the three
+side by side with their ratios to the baseline (docs/design.md section 13).
 """
 
 from __future__ import annotations
@@ -19,11 +24,13 @@ from pathlib import Path
 from dfcoa_net.config import Mode, Scenario
 from dfcoa_net.maps import OccupancyGrid
 
+SECURITY = {"insecure": {"insecure": True}, "secured": {}, "tls": {"tls": True}}
+
 
 def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mode,
-                 speed: float = 1.0) -> dict:
+                 speed: float = 1.0, security: str = "secured") -> dict:
     from dfcoa_net.engine import run_simulation
-    from dfcoa_net.ops.request import resolve_request
+    from dfcoa_net.ops.request import Security, resolve_request
     from dfcoa_net.ops.supervisor import run_fleet
 
     sc = scenario.with_overrides(duration_s=sim_s, settle_s=0.0)
@@ -33,7 +40,8 @@ def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mo
     with tempfile.TemporaryDirectory(prefix="dfcoa-bench-") as tmp:
         run_dir = Path(tmp) / "run"
         req = resolve_request(sc, grid, run_dir, mode=mode, speed=speed,
-                              fleet=f"bench{int(time.time()) % 100000}")
+                              fleet=f"bench{int(time.time()) % 100000}",
+                              security=Security(**SECURITY[security]))
         res = run_fleet(req, echo=lambda _m: None)
         # the mission is cut to sim_s on purpose: the time cap is the one expected failure
         capped = res.verdict is not None and set(res.verdict["codes"]) <= {"duration"}
@@ -46,6 +54,7 @@ def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mo
     ticks = res.last_tick + 1
     up_wall = (res.last_tick_at_s - res.first_tick_at_s) * ticks / max(ticks - 1, 1)
     return {"agents": sc.formation.n_agents, "mode": mode.value, "speed": speed,
+            "security": security,
             "ticks": ticks, "up_wall_s": up_wall,
             "startup_s": res.first_tick_at_s - res.started_at_s, "sim_ticks": rec.ticks,
             "simulate_wall_s": sim_wall, "latency_ms": metrics["latency_ms"],
@@ -60,7 +69,7 @@ def format_up_bench(r: dict) -> str:
     agents_rss = [v for k, v in r["rss_mb"].items() if k.startswith("agent")]
     others = ", ".join(f"{k} {v:.0f}" for k, v in r["rss_mb"].items() if not k.startswith("agent"))
     lines = [
-        f"dfcoa-net up, {r['agents']} agents, {r['mode']}"
+        f"dfcoa-net up, {r['agents']} agents, {r['mode']}, {r.get('security', 'secured')}"
         + (f" at {r['speed']}x" if r["mode"] == "realtime" else "")
         + f", {r['ticks']} ticks ({sim_s:.0f} s of sim)", "",
         "| figure | value |", "|---|---:|",
@@ -81,3 +90,52 @@ def format_up_bench(r: dict) -> str:
             f"{k} {v:.1f}" for k, v in r.get("cpu_s", {}).items()) + " |",
     ]
     return "\n".join(ln for ln in lines if ln)
+
+
+def run_security_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mode,
+                       speed: float = 1.0, repeat: int = 3, progress=None) -> dict:
+    """Every security setting ``repeat`` times, interleaved (a slow spell of the machine
+    falls on all three alike); the runs of each setting."""
+    runs: dict[str, list[dict]] = {k: [] for k in SECURITY}
+    for i in range(repeat):
+        for name in SECURITY:
+            if progress is not None:
+                progress(f"run {i + 1}/{repeat}: {name}")
+            runs[name].append(run_up_bench(scenario, grid, sim_s, mode, speed, name))
+    return runs
+
+
+def _median(xs: list[float]) -> float:
+    ys = sorted(xs)
+    n = len(ys)
+    return ys[n // 2] if n % 2 else (ys[n // 2 - 1] + ys[n // 2]) / 2
+
+
+def format_security_bench(runs: dict[str, list[dict]]) -> str:
+    """Medians of each setting side by side, and each setting's ratio to ``insecure``."""
+    figures = {
+        "start-up (supervisor start -> tick 0), s": lambda r: r["startup_s"],
+        "run after start-up, s": lambda r: r["up_wall_s"],
+        "loop latency p50, ms": lambda r: r["latency_ms"]["p50"],
+        "loop latency p99, ms": lambda r: r["latency_ms"]["p99"],
+        "agent compute p50, ms": lambda r: r["compute_ms"]["p50"],
+        "deadline misses": lambda r: r["deadline_misses"],
+        "router RSS, MB": lambda r: r["rss_mb"].get("router", float("nan")),
+    }
+    names = list(runs)
+    first = runs[names[0]][0]
+    lines = [f"dfcoa-net up, {first['agents']} agents, {first['mode']}, {first['ticks']} ticks, "
+             f"median of {len(runs[names[0]])} interleaved runs each", "",
+             "| figure | " + " | ".join(names) + " | " + " | ".join(
+                 f"{n} / insecure" for n in names[1:]) + " |",
+             "|---|" + "---:|" * (2 * len(names) - 1)]
+    for label, get in figures.items():
+        med = [_median([float(get(r)) for r in runs[n]]) for n in names]
+        ratios = [f"{m / med[0]:.2f}" if med[0] else "-" for m in med[1:]]
+        lines.append(f"| {label} | " + " | ".join(f"{m:.2f}" for m in med) + " | "
+                     + " | ".join(ratios) + " |")
+    sim_s = first["ticks"] * 0.1
+    speed = [_median([sim_s / r["up_wall_s"] for r in runs[n]]) for n in names]
+    lines.append("| speed, x real time | " + " | ".join(f"{v:.1f}" for v in speed) + " | "
+                 + " | ".join(f"{v / speed[0]:.2f}" for v in speed[1:]) + " |")
+    return "\n".join(lines)

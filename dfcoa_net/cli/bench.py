@@ -79,15 +79,34 @@ def bench_up(
     mode: ModeOpt = Mode.lockstep,
     speed: SpeedOpt = 1.0,
     sim_s: Annotated[float, typer.Option(min=1.0, help="Simulated seconds to run.")] = 90.0,
+    security: Annotated[str, typer.Option(
+        help="secured (the default of up), insecure, tls, or compare: all three side by "
+        "side, --insecure the baseline.")] = "secured",
+    repeat: Annotated[int, typer.Option(min=1, max=20, help="compare: interleaved runs of "
+                                        "each setting (medians are printed).")] = 3,
 ) -> None:
-    """The networked fleet against the in-process run: start-up, speed, latency, memory."""
-    from dfcoa_net.bench.up import format_up_bench, run_up_bench
+    """The networked fleet against the in-process run: start-up, speed, latency, memory; or
+    (--security compare) what credentials, access control and TLS cost."""
+    from dfcoa_net.bench.up import (
+        SECURITY,
+        format_security_bench,
+        format_up_bench,
+        run_security_bench,
+        run_up_bench,
+    )
     from dfcoa_net.fleet import StartPoseError
     from dfcoa_net.leader.core import PlanningError
 
+    if security not in (*SECURITY, "compare"):
+        raise fail(f"--security {security!r}: one of {', '.join(SECURITY)}, compare")
     sc, grid = load(scenario, fleet_overrides(agents))
     try:
-        result = run_up_bench(sc, grid, sim_s, mode, speed)
+        if security == "compare":
+            runs = run_security_bench(sc, grid, sim_s, mode, speed, repeat,
+                                      progress=lambda m: typer.echo(m, err=True))
+            typer.echo(format_security_bench(runs))
+            return
+        result = run_up_bench(sc, grid, sim_s, mode, speed, security)
     except (StartPoseError, PlanningError, RuntimeError) as exc:
         raise fail(str(exc)) from exc
     typer.echo(format_up_bench(result))
