@@ -81,7 +81,8 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
     segment = run_dir / (f"run.{len(earlier)}.mcap" if earlier else "run.mcap")
     sink = Sink(run_dir, segment, scenario.supervisor.disk_reserve_mb)
     sink.describe("dfcoa.run", {"mode": mode.value, "scenario": scenario.name,
-                                "agents": setup.n_agents, "seed": scenario.seed})
+                                "agents": setup.n_agents, "seed": scenario.seed,
+                                "secured": net.secrets is not None})
     with ProcessShell("recorder", 0, net, messages.Limits.of(scenario)) as sh:
         gap = [bool(earlier)]  # a restarted recorder records where its record resumes
 
@@ -150,7 +151,8 @@ def _run_soak(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, run_d
     first, _ = files.next_segment()
     sink = Sink(run_dir, first, scenario.supervisor.disk_reserve_mb)
     sink.describe("dfcoa.run", {"mode": mode.value, "scenario": scenario.name,
-                                "agents": setup.n_agents, "seed": scenario.seed, "soak": True})
+                                "agents": setup.n_agents, "seed": scenario.seed, "soak": True,
+                                "secured": net.secrets is not None})
     with ProcessShell("recorder", 0, net, messages.Limits.of(scenario)) as sh:
 
         def on_any(key: str, payload: bytes) -> None:

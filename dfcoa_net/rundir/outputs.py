@@ -78,6 +78,7 @@ def rebuild_report(run_dir: Path) -> dict:
     """Recompute metrics, report and plots from the run's own files: ``scenario.toml`` and the
     MCAP recording of a networked run (``run.mcap``, used alone), else ``arrays.npz``."""
     from dfcoa_net.rundir.collector import mcap_segments, recording_from_mcap
+    from dfcoa_net.rundir.mcap_log import read_metadata
 
     run_dir = Path(run_dir)
     scenario_path = run_dir / "scenario.toml"
@@ -89,7 +90,9 @@ def rebuild_report(run_dir: Path) -> dict:
         rec, bad = recording_from_mcap(mcap_segments(run_dir), scenario, grid)
         if rec.ticks == 0:
             raise FileNotFoundError("run.mcap holds no complete tick")
-        return write_outputs(rec, grid, scenario, run_dir, invalid_messages=bad)
+        run = read_metadata(mcap_segments(run_dir)[0]).get("dfcoa.run", {})
+        return write_outputs(rec, grid, scenario, run_dir, invalid_messages=bad,
+                             insecure=run.get("secured") == "False")
     if not (run_dir / "arrays.npz").exists():
         raise FileNotFoundError("missing run.mcap and arrays.npz")
     return write_outputs(load_recording(run_dir / "arrays.npz"), grid, scenario, run_dir)

@@ -59,7 +59,11 @@ def test_freeze_an_agent_it_rejoins(tmp_path):
 
 @pytest.mark.slow
 def test_partition_the_leader_every_agent_waits(tmp_path):
-    m = _up(tmp_path, "partition", "--fault", "partition:leader@20s+3s")
+    # over mutual TLS: the link proxy forwards a TLS link's bytes as they are
+    m = _up(tmp_path, "partition", "--tls", "--fault", "partition:leader@20s+3s")
+    router = json.loads((tmp_path / "partition" / "zenoh" / "router.json").read_text())
+    assert router["listen"]["endpoints"][0].startswith("tls/")
+    assert router["transport"]["link"]["tls"]["enable_mtls"] is True
     (f,) = m["faults"]
     # vl_timeout 0.5 s + one tick, and the supervisor's view of the clock is a tick late at most
     assert all(t is not None and t <= 0.5 + 0.1 + 0.1 + 1e-9 for t in f["no_leader_s"]), f

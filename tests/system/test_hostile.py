@@ -160,6 +160,15 @@ def test_garbage_on_every_topic_changes_nothing(tmp_path, who):
         assert got[key] == pytest.approx(want[key], abs=1e-9), key
     assert got["invalid_messages"] > 0  # the recorder's own count, in metrics.json
     assert ("--insecure" in (tmp_path / "up" / "report.md").read_text()) is (secrets is None)
+    if secrets is not None:  # no password of the fleet in anything the run wrote
+        passwords = [json.loads(f.read_text())["password"]
+                     for f in (secrets / "identities").iterdir()]
+        written = [p for p in (tmp_path / "up").rglob("*") if p.is_file()]
+        assert written and not any(pw.encode() in p.read_bytes() for p in written
+                                   for pw in passwords)
+    rebuilt = run_cli("report", str(tmp_path / "up"), cwd=tmp_path)
+    assert rebuilt.returncode == 0, rebuilt.stderr[-2000:]
+    assert ("--insecure" in (tmp_path / "up" / "report.md").read_text()) is (secrets is None)
     logs = tmp_path / "up" / "logs"
     # each process's own count: nothing else in the system holds it (the recorder's is in
     # metrics.json above). Agent 2's identity reaches only the world (its command) and the
