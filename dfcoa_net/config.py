@@ -204,8 +204,11 @@ class FormationConfig(Strict):
 
 
 class ControllerConfig(Strict):
-    """Corrected formation law (docs/design.md section 6; paper Eq. 15-28, Table 3-4)."""
+    """Corrected formation law (docs/design.md section 6; paper Eq. 15-28, Table 3-4).
+    ``law = "paper"``: the law as the paper prints it, the tracking point (not the robot's
+    centre) driven onto the slot, so every robot rides d behind its slot."""
 
+    law: Literal["corrected", "paper"] = "corrected"
     k1: PosFloat = 2.8
     k2: PosFloat = 0.7
     tracking_offset_m: PosFloat = 0.98  # the paper's d in Eq. (15)

@@ -75,6 +75,11 @@ class VfhProfile(StrEnum):
     tuned = "tuned"
 
 
+class Law(StrEnum):
+    corrected = "corrected"
+    paper = "paper"
+
+
 def fail(msg: str, code: int = 2) -> typer.Exit:
     """Print ``error: MSG`` (one line per problem) and return the Exit to raise."""
     # soft_wrap: a long path in the message must stay on one line for grep and for tests
@@ -101,11 +106,13 @@ def load(name_or_path: str, overrides: dict):
 
 
 def fleet_overrides(agents: int | None = None, seed: int | None = None,
-                    shape: Shape | None = None, vfh_profile: VfhProfile | None = None) -> dict:
+                    shape: Shape | None = None, vfh_profile: VfhProfile | None = None,
+                    law: Law | None = None) -> dict:
     """The command-line options that override a scenario, as dotted-path overrides."""
     out: dict = {}
     for key, value in (("formation.n_agents", agents), ("seed", seed),
-                       ("formation.shape", shape), ("vfh.profile", vfh_profile)):
+                       ("formation.shape", shape), ("vfh.profile", vfh_profile),
+                       ("controller.law", law)):
         if value is not None:
             out[key] = value.value if isinstance(value, StrEnum) else value
     return out

@@ -10,6 +10,7 @@ import typer
 
 from dfcoa_net.cli.app import (
     AgentsOpt,
+    Law,
     SeedOpt,
     Shape,
     VfhProfile,
@@ -68,6 +69,9 @@ def simulate(
                    typer.Option(help="Run directory (default runs/<utc>-<scenario>).")] = None,
     shape: Annotated[Shape | None, typer.Option(help="Formation shape override.")] = None,
     vfh_profile: Annotated[VfhProfile | None, typer.Option(help="VFH* parameter profile.")] = None,
+    law: Annotated[Law | None, typer.Option(
+        help="Formation law: corrected (default), or paper: as the paper prints it, each robot "
+        "d behind its slot (docs/design.md section 6).")] = None,
     plots: Annotated[bool, typer.Option(help="Write plots/*.png.")] = True,
 ) -> None:
     """Run a scenario in one process (the reference engine) and write a run directory."""
@@ -77,7 +81,7 @@ def simulate(
     from dfcoa_net.rundir.outputs import simulate_to_dir
     from dfcoa_net.rundir.report import console_table
 
-    sc, grid = load(scenario, fleet_overrides(agents, seed, shape, vfh_profile))
+    sc, grid = load(scenario, fleet_overrides(agents, seed, shape, vfh_profile, law))
     if sc.faults:
         err_console.print(f"note: {len(sc.faults)} [[faults]] in {scenario} are not executed: "
                           "simulate runs in one process; faults need the networked run",

@@ -8,7 +8,9 @@ Eq. (26)-(27) are garbled; this module implements the derivation from Eq. (20)-(
 * l_dot_x = v_f cos delta - d w_f sin delta - v_l + w_l l_y
   l_dot_y = v_f sin delta + d w_f cos delta - w_l l_x              (Eq. 22-24)
 * e = l* - l with l* = s_i + (d, 0): the slot is for the robot's centre at heading theta_l, so
-  the tracking point's reference sits d further along the VL's x axis.
+  the tracking point's reference sits d further along the VL's x axis. The paper takes
+  l* = s_i (``ControllerConfig.law = "paper"``): its tracking point converges onto the slot and
+  the robot's centre stays d behind it, which is what its Table 5 FCE measures.
 * Imposing e_dot = -l_dot = (-k1 e_x, -k2 e_y):
   A = k1 e_x + v_l - w_l l_y,  B = k2 e_y + w_l l_x,
   v_f = A cos delta + B sin delta,  w_f = (B cos delta - A sin delta) / d.
@@ -108,7 +110,7 @@ def _raw(x, y, th, xl, yl, thl, v_l, w_l, sx, sy, cfg: ControllerConfig):
     cl, sl = math.cos(thl), math.sin(thl)
     px, py = x + d * math.cos(th) - xl, y + d * math.sin(th) - yl
     lx, ly = cl * px + sl * py, -sl * px + cl * py
-    e_x, e_y = sx + d - lx, sy - ly
+    e_x, e_y = sx + (d if cfg.law == "corrected" else 0.0) - lx, sy - ly
     a = cfg.k1 * e_x + v_l - w_l * ly
     b = cfg.k2 * e_y + w_l * lx
     delta = th - thl

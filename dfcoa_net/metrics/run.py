@@ -63,6 +63,7 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
     comp = np.asarray(rec.compute_ms, dtype=float)
     m["agent_compute_ms"] = (latency_stats(comp[np.isfinite(comp)]) if networked else None)
     m["vfh_profile"] = scenario.vfh.profile
+    m["control_law"] = scenario.controller.law
     m["formation_shape"] = scenario.formation.shape
     # wall-clock figures stay out of metrics.json (same seed => same bytes); see timing.json
     m["planner"] = {"method": scenario.leader.planner.method,

@@ -84,6 +84,25 @@ def test_zero_error_at_slot_with_vl_heading():
     assert o.v == pytest.approx(0.3) and o.w == pytest.approx(0.0, abs=1e-12)
 
 
+def test_the_paper_law_as_printed_rests_d_behind_the_slot():
+    """``law = "paper"`` drives the tracking point (not the centre) onto the slot: at the slot
+    it sees an error of -d along the VL's axis, and it rests where the centre is d behind."""
+    cfg = ControllerConfig(law="paper")
+    d, th = cfg.tracking_offset_m, 0.7
+    vl_pose, slot = np.array([3.0, 4.0, th]), np.array([-1.0, 1.0])
+    c, s = math.cos(th), math.sin(th)
+    at_slot = np.array([3.0 + c * -1.0 - s * 1.0, 4.0 + s * -1.0 + c * 1.0, th])
+    o = formation_law(at_slot, vl_pose, np.array([0.3, 0.0]), slot, cfg)
+    assert o.e_x == pytest.approx(-d) and abs(o.e_y) < 1e-12
+    behind = at_slot - np.array([d * c, d * s, 0.0])
+    o = formation_law(behind, vl_pose, np.array([0.3, 0.0]), slot, cfg)
+    assert abs(o.e_x) < 1e-12 and abs(o.e_y) < 1e-12 and o.v == pytest.approx(0.3)
+    # and in closed loop it converges there: the centre's error is d, the law's is 0
+    log = _simulate(cfg, [-2.0, 1.5, 1.0], np.array([-1.0, -1.0]), lambda t: (0.3, 0.0), 0.1,
+                    60.0)
+    assert np.linalg.norm(log["e"][-1]) < 1e-3
+
+
 @pytest.mark.parametrize("dt", [0.01, 0.05, 0.1])
 @pytest.mark.parametrize("w_l", [0.0, 0.25])
 def test_closed_loop_converges_unsaturated(dt, w_l):
