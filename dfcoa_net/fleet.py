@@ -64,15 +64,20 @@ class Setup:
         return self.scenario.seed
 
 
+def blocked_starts(scenario: Scenario, grid: OccupancyGrid, poses0: np.ndarray) -> np.ndarray:
+    """The 0-based agents whose start pose is inside an obstacle or off the map (the world's
+    own contact test)."""
+    probe = WorldSim(grid, scenario.robot, scenario.lidar, scenario.odometry, [], poses0,
+                     scenario.dt_s, world_rng(scenario.seed))
+    return np.flatnonzero(probe.map_clearance_m(poses0[:, :2]) < scenario.robot.body_radius_m)
+
+
 def fleet_setup(scenario: Scenario, grid: OccupancyGrid) -> Setup:
     """Plan the VL's path and place the agents on their slots; refuse impossible starts."""
     plan = make_plan(scenario, grid)
     offsets = slot_offsets(scenario.formation, scenario.formation.n_agents)
     poses0 = initial_poses(VirtualLeader(scenario, plan).pose, offsets)
-    probe = WorldSim(grid, scenario.robot, scenario.lidar, scenario.odometry, [], poses0,
-                     scenario.dt_s, world_rng(scenario.seed))  # the world's own contact test
-    clearance = probe.map_clearance_m(poses0[:, :2])
-    inside = np.flatnonzero(clearance < scenario.robot.body_radius_m)
+    inside = blocked_starts(scenario, grid, poses0)
     if len(inside):
         where = ", ".join(f"agent {i + 1} at ({poses0[i, 0]:.2f}, {poses0[i, 1]:.2f})"
                           for i in inside[:4]) + (

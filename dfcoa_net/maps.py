@@ -33,6 +33,8 @@ class OccupancyGrid:
     resolution_m: float
     origin_xy: tuple[float, float] = (0.0, 0.0)
     source: str = field(default="", compare=False)
+    # cells a ROS map marks unknown (between its thresholds); they are among the blocked ones
+    unknown_cells: int = field(default=0, compare=False)
 
     def __post_init__(self) -> None:
         b = np.asarray(self.blocked)
@@ -279,7 +281,8 @@ def load_ros_map(path: str | Path, max_cells: int = 16_000_000) -> OccupancyGrid
     img = read_image((p.parent / str(meta["image"])).resolve(), max_cells)
     occ = img / 255.0 if int(meta.get("negate", 0)) else (255.0 - img) / 255.0
     free = occ < float(meta.get("free_thresh", 0.196))
-    return OccupancyGrid(~free[::-1].copy(), res, (ox, oy), source=str(p))
+    unknown = int(np.count_nonzero(~free & (occ <= float(meta.get("occupied_thresh", 0.65)))))
+    return OccupancyGrid(~free[::-1].copy(), res, (ox, oy), source=str(p), unknown_cells=unknown)
 
 
 def grid_from_config(cfg, base_dir: str | Path = ".") -> OccupancyGrid:

@@ -38,25 +38,36 @@ def scenarios() -> None:
 @app.command()
 def validate(
     file: Annotated[Path, typer.Argument(help="A scenario TOML file.")],
-    draw: Annotated[Path | None,
-                    typer.Option(help="Also draw the map and plan to this PNG.")] = None,
+    draw: Annotated[Path | None, typer.Option(
+        help="Also draw the map, the inflated planning map, the plan, the start slots and the "
+        "narrowest passage to this PNG (also when planning fails).")] = None,
 ) -> None:
-    """Check a scenario file: parse, validate every field, build its map and plan its path."""
-    from dfcoa_net.leader.core import PlanningError, make_plan
+    """Check a scenario file: parse and validate every field, build its map, plan its path,
+    place the start slots, and measure the narrowest passage against the formation."""
+    from dfcoa_net.checks import check_scenario
 
     scenario, grid = load(str(file), {})
-    try:
-        plan = make_plan(scenario, grid)
-    except PlanningError as exc:
-        raise fail(f"{file}: {exc}") from exc
+    check = check_scenario(scenario, grid)
+    if draw is not None:
+        from dfcoa_net.rundir.plots import plot_check
+
+        plot_check(grid, check, draw)
+    for f in check.findings:
+        if f.level != "error":
+            console.print(f"{file}: {f.level}: {f.what}: {f.message}", highlight=False,
+                          soft_wrap=True)
+    errors = [f for f in check.findings if f.level == "error"]
+    for f in errors:
+        err_console.print(f"[red]error:[/red] {file}: {f.what}: {f.message}", highlight=False,
+                          soft_wrap=True)
+    if errors:
+        raise typer.Exit(2)
+    plan = check.plan
     console.print(f"{file}: ok ({scenario.name}: map {grid.cols}x{grid.rows} cells at "
                   f"{grid.resolution_m} m, {grid.components[1]} obstacle components, plan "
-                  f"{plan.length_m:.1f} m in {len(plan.waypoints)} waypoints)", highlight=False)
-    if draw is not None:
-        from dfcoa_net.rundir.plots import plot_scenario
-
-        plot_scenario(grid, plan.waypoints, scenario.start, scenario.goal,
-                      f"{scenario.name}: VL plan {plan.length_m:.1f} m", draw)
+                  f"{plan.length_m:.1f} m in {len(plan.waypoints)} waypoints, "
+                  f"{scenario.formation.n_agents} start slots free)", highlight=False,
+                  soft_wrap=True)
 
 
 @app.command()

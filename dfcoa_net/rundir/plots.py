@@ -74,6 +74,40 @@ def plot_scenario(grid: OccupancyGrid, waypoints: np.ndarray, start, goal, title
     plt.close(fig)
 
 
+def plot_check(grid: OccupancyGrid, check, path: Path) -> None:
+    """``validate --draw``: the map, the planning map's inflation, the plan (if any), the start
+    slots (blocked ones crossed) and the narrowest passage (a ``ScenarioCheck``)."""
+    sc = check.scenario
+    plt, fig, ax = _map_axes(grid, 7)
+    ox, oy = grid.origin_xy
+    infl = grid.inflate(sc.leader.plan_inflation_m)
+    ax.imshow(np.ma.masked_where(~(infl.blocked & ~grid.blocked), infl.blocked),
+              origin="lower", cmap="Oranges", alpha=0.35, vmin=0, vmax=1.5,
+              extent=(ox, ox + grid.width_m, oy, oy + grid.height_m))
+    if check.plan is not None:
+        wp = check.plan.waypoints
+        ax.plot(wp[:, 0], wp[:, 1], "-", color="tab:red", lw=1.5, label="VL plan")
+    r = sc.robot.body_radius_m
+    for i, (x, y, _th) in enumerate(check.starts):
+        bad = i in check.blocked
+        ax.add_patch(plt.Circle((x, y), r, fill=False, color="red" if bad else "tab:green"))
+        if bad:
+            ax.plot(x, y, "rx", ms=8)
+    if check.narrowest_at is not None:
+        ax.add_patch(plt.Circle(check.narrowest_at, check.narrowest_m / 2, fill=False,
+                                color="tab:purple", ls="--",
+                                label=f"narrowest {check.narrowest_m:.2f} m"))
+    ax.plot(*sc.start, "go", ms=5, label="start")
+    ax.plot(*sc.goal, "r*", ms=12, label="goal")
+    ax.legend(loc="best", fontsize=7)
+    errors = [f.what for f in check.findings if f.level == "error"]
+    ax.set_title(f"{sc.name}: " + (f"FAILS ({', '.join(errors)})" if errors else "ok")
+                 + f"; inflation {sc.leader.plan_inflation_m} m shaded", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def plot_velocities(rec: Recording, path: Path) -> None:
     plt = _plt()
     fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)

@@ -71,3 +71,15 @@ def test_agents_option_is_checked_against_the_disturbances(tmp_path):
     res = runner.invoke(app, ["simulate", str(p), "--agents", "2", "--out", str(tmp_path / "r")])
     assert res.exit_code == 2
     assert "disturbances.0.agent: no agent 4" in res.output and "command-line" in res.output
+
+
+def test_validate_names_blocked_start_slots_and_still_draws(tmp_path):
+    # a 10 x 10 m room whose start slots (the 2 m rectangle around (2, 2)) hit a wall at y = 3
+    p = tmp_path / "walled.toml"
+    p.write_text('name = "walled"\nstart = [2, 2]\ngoal = [8, 8]\n'
+                 '[map]\nwidth_m = 10.0\nheight_m = 10.0\nrects = [[0.0, 2.9, 4.0, 3.2]]\n')
+    png = tmp_path / "walled.png"
+    res = runner.invoke(app, ["validate", str(p), "--draw", str(png)])
+    assert res.exit_code == 2, res.output
+    assert "start slots" in res.output and "would start inside an obstacle" in res.output
+    assert png.exists() and png.stat().st_size > 1000
