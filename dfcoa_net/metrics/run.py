@@ -2,6 +2,7 @@
 
 Adds what only a run knows: collisions per tick, the goal check on the formation (the VL must
 reach the goal *and* the live UGVs' centroid must end within ``goal_radius_m + tau_c_m`` of it),
+the time to goal of the formation (its centroid within that radius for good) and of the VL,
 the VFH profile used, and the planner's statistics.
 """
 
@@ -30,6 +31,21 @@ def collisions_per_tick(rec: Recording) -> np.ndarray:
     return per_tick
 
 
+def formation_time_to_goal(rec: Recording, radius_m: float) -> float | None:
+    """When the live UGVs' centroid came within ``radius_m`` of the goal for good (it stays
+    within until the end of the run); None when it never did. The VL's own time to goal is
+    ``time_to_goal_vl_s``."""
+    live = rec.alive & np.isfinite(rec.poses[..., 0])
+    n = live.sum(axis=1)
+    xy = np.where(live[..., None], rec.poses[..., :2], 0.0).sum(axis=1) / np.maximum(n, 1)[:, None]
+    inside = (n > 0) & (np.hypot(*(xy - np.asarray(rec.goal)).T) <= radius_m)
+    if len(inside) == 0 or not inside[-1]:
+        return None
+    outside = np.flatnonzero(~inside)
+    first = 0 if len(outside) == 0 else int(outside[-1]) + 1
+    return float(rec.t_s[first])
+
+
 def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
                 window: tuple[float, float] | None = None,
                 series: dict | None = None, invalid_messages: int = 0) -> tuple[dict, dict]:
@@ -51,6 +67,9 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
     centroid = rec.poses[-1, live, :2].mean(axis=0) if live.any() else np.full(2, np.nan)
     final_err = float(np.hypot(*(centroid - rec.goal)))
     m["vl_goal_reached"] = m["goal_reached"]
+    m["time_to_goal_vl_s"] = m["time_to_goal_s"]
+    m["time_to_goal_formation_s"] = formation_time_to_goal(
+        rec, scenario.leader.goal_radius_m + scenario.metrics.tau_c_m)
     m["final_centroid_goal_distance_m"] = final_err if np.isfinite(final_err) else None
     m["goal_reached"] = bool(m["goal_reached"]) and bool(
         final_err <= scenario.leader.goal_radius_m + scenario.metrics.tau_c_m)

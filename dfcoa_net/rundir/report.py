@@ -29,6 +29,7 @@ TABLE5_ROWS: tuple[tuple[str, str, str, float | None, float | None], ...] = (
     ("loc_rms_m", "MCL position error (RMS)", "m", None, None),
     ("goal_reached", "Goal reached", "-", None, None),
     ("time_to_goal_s", "Time to goal", "s", 90.0, 89.2),
+    ("time_to_goal_formation_s", "Time to goal (formation centroid)", "s", None, None),
     ("path_length_m", "VL path length", "m", None, None),
 )
 
