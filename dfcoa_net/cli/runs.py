@@ -162,3 +162,54 @@ def plan(
             if k != "path":
                 console.print(f"{k}: {v}", highlight=False)
         console.print(f"path: {len(result['path'])} waypoints", highlight=False)
+
+
+@app.command()
+def localize(
+    log: Annotated[Path, typer.Argument(help="A CARMEN laser log (.log or .log.gz) with "
+                                        "corrected poses, e.g. Radish's *-corrected.log.gz.")],
+    map_file: Annotated[Path | None, typer.Option(
+        "--map", help="A ROS map (YAML) in the log's frame (default: built from the log's "
+        "returns at its corrected poses).")] = None,
+    seeds: Annotated[int, typer.Option(min=1, max=100, help="Runs, seeds 0..N-1.")] = 5,
+    particles: Annotated[int, typer.Option(min=10, max=100_000, help="Particle floor (and "
+                                           "initial count).")] = 1000,
+    out: Annotated[Path | None, typer.Option(
+        help="Output directory (default runs/<utc>-localize-<log>).")] = None,
+) -> None:
+    """One agent's MCL on a recorded real laser log: position and heading error against the
+    log's corrected poses, lost track, time per update; writes localize.json and .png."""
+    import gzip
+
+    from dfcoa_net.config import MclConfig
+    from dfcoa_net.localization.carmen import LogError, map_from_log, parse_carmen
+    from dfcoa_net.maps import load_ros_map
+    from dfcoa_net.ops.localize import localize as run_localize
+    from dfcoa_net.ops.localize import write_localize
+    from dfcoa_net.rundir.files import default_run_dir
+
+    name = log.name.removesuffix(".gz").removesuffix(".log")
+    try:
+        opener = gzip.open if log.suffix == ".gz" else open
+        with opener(log, "rt", errors="replace") as fh:
+            parsed = parse_carmen(fh, str(log))
+        grid = load_ros_map(map_file) if map_file is not None else map_from_log(parsed)
+    except (LogError, MapError) as exc:
+        raise fail(str(exc)) from exc
+    except (OSError, EOFError) as exc:
+        raise fail(f"{log}: {getattr(exc, 'strerror', None) or exc}") from exc
+    console.print(f"{log}: {len(parsed.t_s)} scans of {parsed.n_beams} beams, no return at "
+                  f"{parsed.max_range_m:g} m; map {grid.cols}x{grid.rows} cells at "
+                  f"{grid.resolution_m} m", highlight=False, soft_wrap=True)
+    summary, runs = run_localize(
+        parsed, grid, MclConfig(), list(range(seeds)), particles,
+        progress=lambda r: console.print(
+            f"seed {r['seed']}: position RMS {r['position_rms_m']:.3f} m (max "
+            f"{r['position_max_m']:.2f}), heading RMS {r['heading_rms_deg']:.2f} deg, lost "
+            f"{100 * r['lost_fraction']:.1f} % of scans, update {r['update_ms_p50']:.2f} ms "
+            f"p50 / {r['update_ms_p99']:.2f} ms p99", highlight=False, soft_wrap=True))
+    out_dir = out or default_run_dir(f"localize-{name}")
+    write_localize(out_dir, name, parsed, grid, summary, runs)
+    console.print(f"worst position RMS {summary['position_rms_m_worst']:.3f} m; "
+                  f"{summary['lost_seeds']} of {seeds} seeds lost track; {out_dir}",
+                  highlight=False, soft_wrap=True)
