@@ -77,6 +77,9 @@ class RobotConfig(Strict):
     wheel_radius_m: PosFloat = 0.05
     track_width_m: PosFloat = 0.35
     max_wheel_speed_radps: PosFloat = 30.0  # 1.5 m/s at r = 0.05 (paper Fig. 17 peak)
+    # realism (design 4): how fast the motion may change; None: the paper's ideal robot
+    max_accel_mps2: PosFloat | None = None
+    max_angular_accel_radps2: PosFloat | None = None
 
 
 class LidarConfig(Strict):
@@ -88,7 +91,10 @@ class LidarConfig(Strict):
     range_min_m: NonNegFloat = 0.12
     range_max_m: PosFloat = 10.0
     noise_std_m: NonNegFloat = 0.01
+    # realism: std = noise_std_m + noise_per_m * r; a beam may report no return though it hit
+    noise_per_m: NonNegFloat = 0.0
     dropout_prob: Prob = 0.0
+    no_return_prob: Prob = 0.0
 
     @model_validator(mode="after")
     def _ranges(self) -> LidarConfig:
@@ -102,6 +108,11 @@ class OdometryConfig(Strict):
 
     wheel_noise_frac: NonNegFloat = 0.02
     wheel_noise_abs_rad: NonNegFloat = 0.0005
+    # realism: the odometry's wheel radius and track width off by these fractions; slip: the
+    # wheels turn more than the robot moves, by a factor 1 + |N(0, slip_frac)|
+    wheel_radius_error_frac: Annotated[float, Field(ge=-0.5, le=0.5)] = 0.0
+    track_width_error_frac: Annotated[float, Field(ge=-0.5, le=0.5)] = 0.0
+    slip_frac: Annotated[float, Field(ge=0.0, le=0.5)] = 0.0
 
 
 class DisturbanceConfig(Strict):
@@ -469,9 +480,7 @@ class NetworkConfig(Strict):
     supervisor_gone_s: PosFloat = 10.0
     # every process publishes its latency histograms and sequence counts this often
     telemetry_interval_s: Annotated[float, Field(ge=0.5, le=3600)] = 10.0
-    # security (docs/design.md section 13): the fleet's secrets directory and this process's
-    # identity in it (None: no credentials, the --insecure fleet); a router's identity is
-    # router-<name>, or None for one host's router that dials nobody
+    # the fleet's secrets and this process's identity in them (None: --insecure; design 13)
     secrets: Path | None = None
     identity: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")] | None = None
     # an operator's own Zenoh settings (JSON5), applied over the generated ones

@@ -143,13 +143,17 @@ class LidarModel:
     def _corrupt(self, true_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         cfg = self.lidar
         ranges = true_m
-        if cfg.noise_std_m > 0:
+        if cfg.noise_std_m > 0 or cfg.noise_per_m > 0:
             # Drawn for every beam so the random stream does not depend on what was hit.
-            ranges = ranges + cfg.noise_std_m * rng.standard_normal(ranges.shape)
+            std = cfg.noise_std_m if cfg.noise_per_m == 0 else (
+                cfg.noise_std_m + cfg.noise_per_m * np.where(np.isfinite(ranges), ranges, 0.0))
+            ranges = ranges + std * rng.standard_normal(ranges.shape)
         ranges = np.where((ranges < cfg.range_min_m) | (ranges > cfg.range_max_m), np.inf, ranges)
         out = ranges.astype(np.float32)
         if cfg.dropout_prob > 0:
             out[rng.random(out.shape) < cfg.dropout_prob] = np.nan
+        if cfg.no_return_prob > 0:  # a dark or glancing surface: the beam reports nothing
+            out[rng.random(out.shape) < cfg.no_return_prob] = np.inf
         return out
 
 

@@ -45,9 +45,13 @@ class WheelOdometry:
         true_dphi = np.asarray(true_wheel_radps, dtype=float).reshape(-1, 2) * dt_s
         std = self.odom.wheel_noise_frac * np.abs(true_dphi) + self.odom.wheel_noise_abs_rad
         dphi = true_dphi + std * rng.standard_normal(true_dphi.shape)
+        if self.odom.slip_frac > 0:  # drawn only when asked: the ideal stream stays as it was
+            dphi = dphi * (1.0 + self.odom.slip_frac * np.abs(rng.standard_normal(dphi.shape)))
         if moving is not None:
             dphi[~np.asarray(moving, dtype=bool)] = 0.0
-        r, b = self.robot.wheel_radius_m, self.robot.track_width_m
+        # the odometry integrates with its own idea of the robot (systematic errors)
+        r = self.robot.wheel_radius_m * (1.0 + self.odom.wheel_radius_error_frac)
+        b = self.robot.track_width_m * (1.0 + self.odom.track_width_error_frac)
         # Eq. (2) on increments: path length and heading change of the tick.
         ds_m = 0.5 * r * (dphi[:, 1] + dphi[:, 0])
         dtheta_rad = r / b * (dphi[:, 1] - dphi[:, 0])

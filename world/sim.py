@@ -68,6 +68,7 @@ class WorldSim:
         self.tick = 0
         self.poses = poses
         self.twists = np.zeros((n, 2))
+        self._motor = np.zeros((n, 2))  # the commands the motors followed last tick
         self.alive = np.ones(n, dtype=bool)
         self.collision_count = 0
         self.collision_counts = {"map": 0, "robot": 0}
@@ -168,6 +169,7 @@ class WorldSim:
         if not np.all(np.isfinite(cmds)):
             raise ValueError("commands must be finite")
         integrated_tick = self.tick
+        cmds = self._accel_limited(cmds)
         wanted = cmds + self.disturbance_at(self.time_s)
         wanted[~self.alive] = 0.0
         new_poses, applied, wheels = drive(self.poses, wanted, self.robot, self.dt_s)
@@ -176,6 +178,8 @@ class WorldSim:
         accepted = moving & ~np.isin(np.arange(self.n_robots), [i for i, _ in refused])
         self.poses = np.where(accepted[:, None], new_poses, self.poses)
         self.twists = np.where(accepted[:, None], applied, 0.0)
+        # a robot that was refused (or is dead) stood still: it accelerates from rest
+        self._motor = np.where(accepted[:, None], cmds, 0.0)
         # A refused robot's wheels did not turn: its encoders see what the truth saw.
         self.odometry.update(np.where(accepted[:, None], wheels, 0.0), self.dt_s, self.rng,
                              moving=self.alive)
@@ -191,6 +195,21 @@ class WorldSim:
             alive=self.alive.copy(),
             collisions=refused,
         )
+
+    def _accel_limited(self, cmds: np.ndarray) -> np.ndarray:
+        """The commands as the motors can follow them: each change of v and omega since the
+        last tick within ``max_accel_mps2`` and ``max_angular_accel_radps2`` times dt (None:
+        the paper's ideal robot, any change at once)."""
+        a, alpha = self.robot.max_accel_mps2, self.robot.max_angular_accel_radps2
+        if a is None and alpha is None:
+            return cmds
+        out = cmds.copy()
+        for j, lim in ((0, a), (1, alpha)):
+            if lim is not None:
+                step = lim * self.dt_s
+                out[:, j] = np.clip(cmds[:, j], self._motor[:, j] - step,
+                                    self._motor[:, j] + step)
+        return out
 
     def _resolve_collisions(
         self, new_poses: np.ndarray, moving: np.ndarray
