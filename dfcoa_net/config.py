@@ -134,6 +134,18 @@ class DisturbanceConfig(Strict):
         return self
 
 
+class ObstacleConfig(Strict):
+    """An obstacle in the world and in no map (docs/design.md section 4): a disk that walks
+    ``waypoints`` at ``speed_mps`` from ``start_s`` (back and forth, or round a loop); one
+    waypoint is an unmapped static obstacle (a map that does not match the world)."""
+
+    radius_m: Annotated[float, Field(gt=0, le=5)] = 0.3
+    waypoints: Annotated[list[tuple[Finite, Finite]], Field(min_length=1, max_length=64)]
+    speed_mps: Annotated[float, Field(ge=0, le=5)] = 0.5
+    start_s: NonNegFloat = 0.0
+    path: Literal["bounce", "loop"] = "bounce"
+
+
 # --------------------------------------------------------------------------- leader and planning
 class PlannerConfig(Strict):
     """Improved A* (paper Eq. 12-13; docs/design.md section 5).
@@ -524,6 +536,7 @@ class Scenario(Strict):
     timeouts: TimeoutConfig = TimeoutConfig()
     metrics: MetricsConfig = MetricsConfig()
     disturbances: list[DisturbanceConfig] = []
+    obstacles: Annotated[list[ObstacleConfig], Field(max_length=64)] = []
     faults: list[FaultConfig] = []
     supervisor: SupervisorConfig = SupervisorConfig()
     soak: SoakConfig = SoakConfig()

@@ -90,7 +90,7 @@ def fleet_setup(scenario: Scenario, grid: OccupancyGrid) -> Setup:
 def make_world(setup: Setup) -> WorldSim:
     sc = setup.scenario
     return WorldSim(setup.grid, sc.robot, sc.lidar, sc.odometry, list(sc.disturbances),
-                    setup.poses0, sc.dt_s, world_rng(setup.seed))
+                    setup.poses0, sc.dt_s, world_rng(setup.seed), sc.obstacles)
 
 
 def make_agent(setup: Setup, agent_id: int, likelihood_field=None,

@@ -42,7 +42,7 @@ from dfcoa_net.net.schema import (
 # an agent's modes (docs/design.md section 6), the values of ``AgentStatus.mode``
 MODES = ("formation", "avoid", "safe_stop", "no_leader", "lost")
 EVENT_PHASES = ("start", "end", "down", "up", "takeover", "restart")
-COLLISION_KINDS = ("map", "robot")
+COLLISION_KINDS = ("map", "robot", "obstacle")
 
 F8, F4, B1 = "<f8", "<f4", "|b1"
 TICK = Int()
@@ -169,7 +169,7 @@ class TruthFrame:
     poses: np.ndarray = wire(Array(F8, ((1, "max_agents"), 3), Poses("max_abs_m")))  # (N, 3)
     twists: np.ndarray = wire(Array(F8, (N_AGENTS, 2), Finite("max_abs_rate")))  # applied
     alive: np.ndarray = wire(Array(B1, (N_AGENTS,)))
-    collisions: list[tuple[int, str]] = wire(  # (agent index, "map" | "robot")
+    collisions: list[tuple[int, str]] = wire(  # (agent index, "map" | "robot" | "obstacle")
         Rows((Int(), OneOf(COLLISION_KINDS)), "max_agents"), default_factory=list)
     # networked runs: per agent, sensors(k) published -> cmd(k) received at the world (ms, one
     # clock, so valid across hosts; nan: no answer in time), and how many missed the deadline

@@ -98,12 +98,14 @@ class LidarModel:
         return self._beam_offsets.copy()
 
     def scan(
-        self, poses: np.ndarray, alive: np.ndarray | None, rng: np.random.Generator
+        self, poses: np.ndarray, alive: np.ndarray | None, rng: np.random.Generator,
+        disks: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """Ranges float32 (N, B) for the robots at ``poses`` (N, 3).
 
         Rows of robots with ``alive[i]`` False are not simulated and hold ``nan``; their bodies
-        are still seen by the others. ``rng`` draws the noise and the dropouts.
+        are still seen by the others. ``disks``: (centres (M, 2), radii (M,)) of obstacles in
+        no map. ``rng`` draws the noise and the dropouts.
         """
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         n = len(poses)
@@ -112,11 +114,12 @@ class LidarModel:
         out = np.full((n, self.lidar.num_beams), np.nan, dtype=np.float32)
         if len(scanners) == 0:
             return out
-        true_m = self.true_ranges(poses, scanners)
+        true_m = self.true_ranges(poses, scanners, disks)
         out[scanners] = self._corrupt(true_m, rng)
         return out
 
-    def true_ranges(self, poses: np.ndarray, scanners: np.ndarray) -> np.ndarray:
+    def true_ranges(self, poses: np.ndarray, scanners: np.ndarray,
+                    disks: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Noise-free float64 ranges (S, B) of robots ``scanners``; ``inf`` where nothing is hit
         within ``range_max_m`` (``range_min_m`` applies later, after noise)."""
         # Fresh C-ordered, writable copies: the kernels are compiled for exactly that array type
@@ -131,10 +134,17 @@ class LidarModel:
             float(self.grid.resolution_m), poses, scanners, self._cos_off, self._sin_off,
             float(cfg.range_max_m), self.jump_min_cells,
         )
-        lidar_kernels.body_ranges(
-            ranges, poses, scanners, self._cos_off, self._sin_off, self.body_radius_m,
-            cfg.range_max_m + self.body_radius_m, self.angle_min_rad, self.angle_increment_rad,
-            self._full_circle,
+        # the other robots' bodies, then the obstacles in no map: disks the beams may meet
+        centres, radii = poses[:, :2].copy(), np.full(len(poses), self.body_radius_m)
+        owner = np.arange(len(poses), dtype=np.int64)
+        if disks is not None and len(disks[0]):
+            centres = np.vstack([centres, np.asarray(disks[0], dtype=float).reshape(-1, 2)])
+            radii = np.concatenate([radii, np.asarray(disks[1], dtype=float)])
+            owner = np.concatenate([owner, np.full(len(disks[1]), -1, dtype=np.int64)])
+        lidar_kernels.disk_ranges(
+            ranges, poses, scanners, self._cos_off, self._sin_off, np.ascontiguousarray(centres),
+            np.ascontiguousarray(radii), owner, cfg.range_max_m, self.angle_min_rad,
+            self.angle_increment_rad, self._full_circle,
         )
         ranges[ranges > cfg.range_max_m] = np.inf
         return ranges

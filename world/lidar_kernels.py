@@ -1,10 +1,11 @@
 """Compiled inner loops of the world LiDAR (``world.lidar``; docs/design.md section 4).
 
 Owns the numba kernels and nothing else: ``map_ranges`` (every beam of every scanner against the
-static map) and ``body_ranges`` (the same beams against the other robots' disks). The map works
-on a *padded, flattened* step field in cell units (node = row * width + col in the padded frame,
-one ring of blocked cells around the map, so a walk that moves one cell at a time, or jumps no
-further than the field allows, never needs a bounds check). The field holds ``-1`` on blocked
+static map) and ``disk_ranges`` (the same beams against the other robots' disks and the
+obstacles in no map). The map works on a *padded, flattened* step field in cell units (node =
+row * width + col in the padded frame, one ring of blocked cells around the map, so a walk that
+moves one cell at a time, or jumps no further than the field allows, never needs a bounds
+check). The field holds ``-1`` on blocked
 cells and, on free cells, a lower bound on the distance (cells) from any point of the cell to
 the nearest blocked cell; ``world.lidar`` builds it and documents the bound. No Python objects
 cross into these loops.
@@ -126,30 +127,33 @@ def map_ranges(out, field, width, height, origin_x_m, origin_y_m, res_m, poses, 
 
 
 @njit(cache=True)
-def body_ranges(out, poses, scanners, cos_off, sin_off, radius_m, reach_m, angle_min_rad,
-                inc_rad, full_circle):
-    """Lower ``out`` (S, B) where beam b of robot ``scanners[a]`` meets another robot's disk
-    first (analytic ray-circle intersection, the near root). Only the beams within the disk's
-    angular half-width (plus one) of its bearing are tested, and only for disks closer than
-    ``reach_m``. A scanner inside a disk reads 0 on the beams pointing into its half.
+def disk_ranges(out, poses, scanners, cos_off, sin_off, centres, radii, owner, reach_extra_m,
+                angle_min_rad, inc_rad, full_circle):
+    """Lower ``out`` (S, B) where beam b of robot ``scanners[a]`` meets disk j (centre
+    ``centres[j]``, radius ``radii[j]``) first, skipping the scanner's own body (``owner[j] ==
+    scanners[a]``; -1 belongs to no robot): other robots' bodies and the obstacles in no map.
+    Analytic ray-circle intersection, the near root; only the beams within the disk's angular
+    half-width (plus one) of its bearing are tested, and only for disks closer than their
+    radius plus ``reach_extra_m``. A scanner inside a disk reads 0 on the beams pointing into
+    its half.
 
     Beam k looks at ``angle_min_rad + k * inc_rad`` in the robot frame. Bearings are wrapped
     relative to the middle of the field of view, so that with a partial field of view, angles
     outside it map to indices outside [0, B)."""
     n_beams = out.shape[1]
-    r2 = radius_m * radius_m
     half_fov = -angle_min_rad
     for a in range(scanners.shape[0]):
         i = scanners[a]
         ch = math.cos(poses[i, 2])
         sh = math.sin(poses[i, 2])
-        for j in range(poses.shape[0]):
-            if j == i:
+        for j in range(centres.shape[0]):
+            if owner[j] == i:
                 continue
-            dx = poses[j, 0] - poses[i, 0]
-            dy = poses[j, 1] - poses[i, 1]
+            radius_m = radii[j]
+            dx = centres[j, 0] - poses[i, 0]
+            dy = centres[j, 1] - poses[i, 1]
             dd = math.hypot(dx, dy)
-            if not dd < reach_m:
+            if not dd < reach_extra_m + radius_m:
                 continue
             rel = _wrap(math.atan2(dy, dx) - poses[i, 2] - angle_min_rad - half_fov) + half_fov
             centre_k = int(round(rel / inc_rad))
@@ -164,7 +168,7 @@ def body_ranges(out, poses, scanners, cos_off, sin_off, radius_m, reach_m, angle
                 s = sh * cos_off[k] + ch * sin_off[k]
                 # |o + t u - centre|^2 = R^2, o the scanner: t = bb - sqrt(bb^2 - (d^2 - R^2))
                 bb = dx * c + dy * s
-                disc = bb * bb - (dd * dd - r2)
+                disc = bb * bb - (dd * dd - radius_m * radius_m)
                 if disc >= 0.0 and bb > 0.0:
                     t = max(bb - math.sqrt(disc), 0.0)
                     if t < out[a, k]:

@@ -28,12 +28,19 @@ import math
 
 import numpy as np
 
-from dfcoa_net.config import DisturbanceConfig, LidarConfig, OdometryConfig, RobotConfig
+from dfcoa_net.config import (
+    DisturbanceConfig,
+    LidarConfig,
+    ObstacleConfig,
+    OdometryConfig,
+    RobotConfig,
+)
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.state import SensorFrame, TruthFrame
+from dfcoa_net.state import COLLISION_KINDS, SensorFrame, TruthFrame
 
 from .kinematics import drive
 from .lidar import LidarModel
+from .obstacles import Obstacles
 from .odometry import WheelOdometry
 
 
@@ -48,6 +55,7 @@ class WorldSim:
         initial_poses: np.ndarray,
         dt_s: float,
         rng: np.random.Generator,
+        obstacles: list[ObstacleConfig] = (),
     ) -> None:
         poses = np.array(initial_poses, dtype=float)
         if poses.ndim != 2 or poses.shape[1] != 3 or len(poses) == 0:
@@ -71,8 +79,9 @@ class WorldSim:
         self._motor = np.zeros((n, 2))  # the commands the motors followed last tick
         self.alive = np.ones(n, dtype=bool)
         self.collision_count = 0
-        self.collision_counts = {"map": 0, "robot": 0}
+        self.collision_counts = {kind: 0 for kind in COLLISION_KINDS}
         self.lidar = LidarModel(grid, lidar, robot.body_radius_m)
+        self.obstacles = Obstacles(list(obstacles))  # in the world, in no map
         self.odometry = WheelOdometry(robot, odom, poses)
         # Exact disk-vs-cell test over a window of cells around each centre: every blocked
         # square closer than the body radius lies within ceil(r / res) cells.
@@ -144,7 +153,8 @@ class WorldSim:
         """
         if self._frames is not None and self._frames[0] == self.tick:
             return self._frames[1]
-        ranges = self.lidar.scan(self.poses, self.alive, self.rng)
+        disks = (self.obstacles.centres, self.obstacles.radii) if len(self.obstacles) else None
+        ranges = self.lidar.scan(self.poses, self.alive, self.rng, disks)
         ranges.setflags(write=False)  # frames share rows of this array
         stamp = self.time_s
         frames = [
@@ -183,6 +193,8 @@ class WorldSim:
         # A refused robot's wheels did not turn: its encoders see what the truth saw.
         self.odometry.update(np.where(accepted[:, None], wheels, 0.0), self.dt_s, self.rng,
                              moving=self.alive)
+        # the obstacles take their step after the robots, and wait for any robot in the way
+        self.obstacles.advance(self.time_s, self.dt_s, self.poses[:, :2], self.robot.body_radius_m)
         for _, kind in refused:
             self.collision_counts[kind] += 1
         self.collision_count += len(refused)
@@ -225,6 +237,15 @@ class WorldSim:
         old_clear = self.map_clearance_m(old_xy[movers])
         for i in movers[(new_clear < r) & (new_clear < old_clear)]:
             events[int(i)] = "map"
+        if len(self.obstacles):  # a move into an obstacle (the obstacles wait for robots)
+            at, reach = self.obstacles.centres, r + self.obstacles.radii
+            for i in movers:
+                if int(i) in events:
+                    continue
+                d_new = np.hypot(*(at - new_xy[i]).T)
+                d_old = np.hypot(*(at - old_xy[i]).T)
+                if np.any((d_new < reach) & (d_new < d_old)):
+                    events[int(i)] = "obstacle"
         # Robots whose new disk is clear of every other robot's old *and* new disk cannot be
         # affected by the resolution order; only the rest go through the sequential pass.
         candidates = [i for i in movers if int(i) not in events]

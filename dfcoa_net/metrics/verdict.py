@@ -46,7 +46,7 @@ def _unexplained_missing(rec: Recording) -> tuple[list[int], list[str]]:
 
 def verdict(rec: Recording, metrics: dict) -> dict:
     """``{"ok": bool, "failures": [sentence, ...], "codes": [code, ...], "notes": [...]}``:
-    one short code per failure (interrupted, no_end, duration, stopped, formation,
+    one short code per failure (interrupted, no_end, duration, stopped, formation, collided,
     agents_gone, ticks_missing, collisions, truth), e.g. for a caller that ran a deliberately
     short mission and expects only ``duration``."""
     failures: list[tuple[str, str]] = []
@@ -66,6 +66,10 @@ def verdict(rec: Recording, metrics: dict) -> dict:
         d = metrics.get("final_centroid_goal_distance_m")
         failures.append(("formation", "the VL reached the goal but the formation did not" + (
             f" (its centroid ends {d:.2f} m from it)" if d is not None else "")))
+    if rec.collisions:  # the bar is none: a refused move is a robot that hit something
+        kinds = [k for _t, _i, k in rec.collisions]
+        failures.append(("collided", f"{len(kinds)} collisions (" + ", ".join(
+            f"{kinds.count(k)} {k}" for k in sorted(set(kinds))) + ")"))
     gone = _agents_gone(rec)
     if gone:
         failures.append(("agents_gone", f"agents gone at the end: {', '.join(gone)}"))

@@ -43,3 +43,14 @@ def test_only_the_live_ugvs_count():
     rec = _recording(np.full(T, 9.0), alive)
     assert formation_time_to_goal(rec, 0.5) is None  # alone, 1 m from the goal
     assert formation_time_to_goal(rec, 1.01) == 0.0  # the pair's centroid, then UGV 1's
+
+
+def test_a_run_with_collisions_fails_its_verdict():
+    from dfcoa_net.metrics.verdict import verdict
+
+    rec = _recording(np.linspace(0.0, 10.0, T))
+    clean = verdict(rec, {"goal_reached": True})
+    rec.collisions = [(5, 0, "obstacle"), (6, 0, "obstacle"), (7, 1, "map")]
+    hit = verdict(rec, {"goal_reached": True})
+    assert "collided" not in clean["codes"] and "collided" in hit["codes"]
+    assert "3 collisions (1 map, 2 obstacle)" in hit["failures"]
