@@ -199,12 +199,21 @@ def test_old_bytes_of_extended_kinds_are_refused_by_name(name):
     assert M.encode(M.decode(_kind(name), new, LIM)) == new
 
 
+# kinds whose unpack limits grew since: truth's collisions gained the kind "obstacle" (issue 12),
+# a longer word than "robot", so a truth frame may hold a few more bytes
+GREW = ("truth",)
+
+
 @pytest.mark.parametrize("limits, old", [(LIM, OLD_LIMITS_LIM),
                                          (M.DEFAULT_LIMITS, OLD_LIMITS_DEFAULT)])
 def test_unpack_limits_are_the_old_ones(limits, old):
     # the kinds the old encoders had (the mission's end came after them)
-    assert {k: tuple(vars(M.unpack_limits(k, limits)).values()) for k in old
-            if k not in EXTENDED} == {k: v for k, v in old.items() if k not in EXTENDED}
+    now = {k: tuple(vars(M.unpack_limits(k, limits)).values()) for k in old
+           if k not in EXTENDED}
+    assert {k: v for k, v in now.items() if k not in GREW} == {
+        k: v for k, v in old.items() if k not in EXTENDED and k not in GREW}
+    for k in GREW:  # only the byte budget grew; every count limit is the old one
+        assert now[k][0] > old[k][0] and now[k][1:] == old[k][1:]
 
 
 @pytest.mark.parametrize("name", [n for n in CASES if n in GOLDEN and n != "cmd_nan"
