@@ -144,6 +144,7 @@ class ObstacleConfig(Strict):
     speed_mps: Annotated[float, Field(ge=0, le=5)] = 0.5
     start_s: NonNegFloat = 0.0
     path: Literal["bounce", "loop"] = "bounce"
+    keep_clear_m: NonNegFloat = 0.3  # it waits rather than come this close to a robot's body
 
 
 # --------------------------------------------------------------------------- leader and planning

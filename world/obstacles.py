@@ -4,9 +4,10 @@ waypoints, seen by every LiDAR, in no agent's map.
 A moving obstacle walks its waypoints at its speed from its start time: ``bounce`` goes back
 and forth along the polyline, ``loop`` returns from the last waypoint to the first. Before its
 start time it waits at its first waypoint; one waypoint is a static obstacle (a map that does
-not match the world). It behaves like a person who does not see robots but does not walk into
-one either: a step that would overlap a robot body is not taken (it waits that tick), so the
-world's collisions count only moves of robots into obstacles.
+not match the world). It behaves like a person who does not steer round robots but does not
+walk into one either: a step that would bring it within ``keep_clear_m`` of a robot's body,
+closer than it is, is not taken (it waits that tick), so the world's collisions count only
+moves of robots into obstacles.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ class Obstacles:
             return
         step = np.array([o.speed_mps * dt_s if t_s >= o.start_s else 0.0 for o in self.cfg])
         nxt = self._at(self.walked_m + step)
-        reach = self.radii + robot_radius_m
+        reach = self.radii + robot_radius_m + np.array([o.keep_clear_m for o in self.cfg])
         for j in np.flatnonzero(step > 0):
             d = np.hypot(*(np.asarray(robots_xy, dtype=float) - nxt[j]).T)
             d_now = np.hypot(*(np.asarray(robots_xy, dtype=float) - self.centres[j]).T)

@@ -222,6 +222,7 @@ class SafetyFilter:
         heading_gain_per_s = vfh_cfg.heading_gain_per_s
         self.cfg = vfh_cfg
         self.r_m = robot_cfg.body_radius_m
+        self.accel_mps2 = robot_cfg.max_accel_mps2  # None: the ideal robot stops at once
         self.ctl = controller_cfg
         self.heading_gain_per_s = heading_gain_per_s
         self.half_width_m = max(vfh_cfg.corridor_half_width_m, robot_cfg.body_radius_m + margin_m)
@@ -318,6 +319,12 @@ class SafetyFilter:
                 s_travel = kernels.corridor_clearance(near, c_tr, s_tr, r, r2)
             gap = kernels.neighbour_gap(rel_nb, c_tr, s_tr, hw + r, 2.0 * r)
             v *= _ramp(gap, c.stop_distance_m, c.avoid_distance_m)
+            if self.accel_mps2 is not None:
+                # a robot that brakes at a finite rate must be able to stop short of the stop
+                # distance: |v| <= sqrt(2 a (clearance - stop)); measured, without it a "safe
+                # stop" rolled on into a walker under a 1 m/s^2 limit
+                room = max(min(s_travel, gap) - c.stop_distance_m, 0.0)
+                v = math.copysign(min(abs(v), math.sqrt(2.0 * self.accel_mps2 * room)), v)
             if s_travel < c.stop_distance_m:
                 v = 0.0
             if v == 0.0:

@@ -189,6 +189,19 @@ def test_wall_too_close_is_safe_stop():
     assert out.v == 0.0 and out.mode == "safe_stop"
 
 
+def test_a_robot_that_brakes_slowly_keeps_its_stopping_distance():
+    """With an acceleration limit the filter holds |v| <= sqrt(2 a (gap - stop)): the robot can
+    always stop short of the stop distance; the ideal robot is only ramped down."""
+    target, ahead = np.array([5.0, 0.0]), np.array([[1.2, 0.0]])  # a neighbour 0.7 m ahead
+    ideal = SafetyFilter(VfhConfig(profile="tuned"), ROBOT, CTL)
+    slow = SafetyFilter(VfhConfig(profile="tuned"), RobotConfig(max_accel_mps2=0.1), CTL)
+    v_ideal = ideal.step(np.zeros(3), EMPTY, ahead, EMPTY, 0.5, 0.0, target).v
+    v_slow = slow.step(np.zeros(3), EMPTY, ahead, EMPTY, 0.5, 0.0, target).v
+    gap = 1.2 - 2 * ROBOT.body_radius_m
+    assert v_ideal == pytest.approx(0.5 * (gap - 0.35) / (0.9 - 0.35))
+    assert v_slow == pytest.approx(math.sqrt(2 * 0.1 * (gap - 0.35))) and v_slow < v_ideal
+
+
 def test_slows_down_behind_close_neighbour():
     f = SafetyFilter(VfhConfig(profile="tuned"), ROBOT, CTL)
     target = np.array([5.0, 0.0])
