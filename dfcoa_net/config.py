@@ -452,6 +452,10 @@ class MetricsConfig(Strict):
     tau_c_m: PosFloat = 0.5
     tau_s_m: PosFloat = 0.5
     fste_window_s: PosFloat = 2.0
+    # an agent at least tau_c_m off its slot that drove less than stuck_move_m in a window this
+    # long is stuck (metrics.progress; the verdict fails)
+    stuck_window_s: PosFloat = 20.0
+    stuck_move_m: PosFloat = 0.5
     # R sums ordered pairs i != j (Eq. 11 as printed), so each pair counts twice: lambda1 = 0.5
     # makes one pair at d_crit score exactly 1, as docs/design.md section 7 intends.
     risk_lambda1: NonNegFloat = 0.5

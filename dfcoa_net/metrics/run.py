@@ -15,6 +15,7 @@ from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.metrics.core import RunArrays, compute_metrics, latency_stats, metric_series
 from dfcoa_net.metrics.faults import fault_table
 from dfcoa_net.metrics.latency import decode, percentiles_ms
+from dfcoa_net.metrics.progress import stuck_spells
 from dfcoa_net.metrics.verdict import verdict
 from dfcoa_net.recording import Recording
 
@@ -71,6 +72,8 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
     m["time_to_goal_formation_s"] = formation_time_to_goal(
         rec, scenario.leader.goal_radius_m + scenario.metrics.tau_c_m)
     m["final_centroid_goal_distance_m"] = final_err if np.isfinite(final_err) else None
+    m["stuck"] = stuck_spells(rec.t_s, rec.poses, rec.alive, rec.vl_pose, rec.offsets,
+                              scenario.metrics)
     m["goal_reached"] = bool(m["goal_reached"]) and bool(
         final_err <= scenario.leader.goal_radius_m + scenario.metrics.tau_c_m)
     if not m["goal_reached"]:

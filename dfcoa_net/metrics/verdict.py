@@ -47,7 +47,7 @@ def _unexplained_missing(rec: Recording) -> tuple[list[int], list[str]]:
 def verdict(rec: Recording, metrics: dict) -> dict:
     """``{"ok": bool, "failures": [sentence, ...], "codes": [code, ...], "notes": [...]}``:
     one short code per failure (interrupted, no_end, duration, stopped, formation, collided,
-    agents_gone, ticks_missing, collisions, truth), e.g. for a caller that ran a deliberately
+    stuck, agents_gone, ticks_missing, collisions, truth), e.g. for a caller that ran a deliberately
     short mission and expects only ``duration``."""
     failures: list[tuple[str, str]] = []
     end = rec.end
@@ -70,6 +70,10 @@ def verdict(rec: Recording, metrics: dict) -> dict:
         kinds = [k for _t, _i, k in rec.collisions]
         failures.append(("collided", f"{len(kinds)} collisions (" + ", ".join(
             f"{kinds.count(k)} {k}" for k in sorted(set(kinds))) + ")"))
+    for sp in metrics.get("stuck") or []:
+        failures.append(("stuck", f"agent {sp['agent']} made no progress for "
+                                  f"{sp['length_s']:.0f} s from {sp['start_s']:.1f} s "
+                                  f"({sp['slot_error_m']:.2f} m from its slot)"))
     gone = _agents_gone(rec)
     if gone:
         failures.append(("agents_gone", f"agents gone at the end: {', '.join(gone)}"))

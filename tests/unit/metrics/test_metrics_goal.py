@@ -54,3 +54,25 @@ def test_a_run_with_collisions_fails_its_verdict():
     hit = verdict(rec, {"goal_reached": True})
     assert "collided" not in clean["codes"] and "collided" in hit["codes"]
     assert "3 collisions (1 map, 2 obstacle)" in hit["failures"]
+
+
+def test_an_agent_that_stops_making_progress_is_stuck_and_fails_the_verdict():
+    from dfcoa_net.config import MetricsConfig
+    from dfcoa_net.metrics.progress import stuck_spells
+    from dfcoa_net.metrics.verdict import verdict
+
+    cfg = MetricsConfig(stuck_window_s=3.0, stuck_move_m=0.2)
+    rec = _recording(np.linspace(0.0, 10.0, T))  # both on their slots all the way
+    args = (rec.t_s, rec.poses, rec.alive, rec.vl_pose, rec.offsets, cfg)
+    assert stuck_spells(*args) == []
+    rec.poses[30:, 1, :2] = rec.poses[30, 1, :2]  # agent 2 stops at t = 3 s, the VL goes on
+    spells = stuck_spells(*args)
+    (sp,) = spells
+    assert sp["agent"] == 2 and 3.0 <= sp["start_s"] <= 4.5 and sp["length_s"] >= 3.0
+    assert sp["slot_error_m"] >= cfg.tau_c_m
+    v = verdict(rec, {"goal_reached": True, "stuck": spells})
+    assert "stuck" in v["codes"]
+    assert any(f.startswith("agent 2 made no progress") for f in v["failures"])
+    # a dead agent is not stuck
+    rec.alive[30:, 1] = False
+    assert stuck_spells(*args) == []
