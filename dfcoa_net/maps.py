@@ -33,8 +33,9 @@ class OccupancyGrid:
     resolution_m: float
     origin_xy: tuple[float, float] = (0.0, 0.0)
     source: str = field(default="", compare=False)
-    # cells a ROS map marks unknown (between its thresholds); they are among the blocked ones
-    unknown_cells: int = field(default=0, compare=False)
+    # cells a ROS map marks unknown (map_server's -1); they are among the blocked ones for the
+    # planner and the world, and no obstacle for a likelihood field (as AMCL treats them)
+    unknown: np.ndarray | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         b = np.asarray(self.blocked)
@@ -45,7 +46,26 @@ class OccupancyGrid:
         b = np.ascontiguousarray(b, dtype=bool)
         b.setflags(write=False)
         object.__setattr__(self, "blocked", b)
+        if self.unknown is not None:
+            u = np.ascontiguousarray(self.unknown, dtype=bool)
+            if u.shape != b.shape:
+                raise MapError(f"{self.source or 'grid'}: unknown must have blocked's shape")
+            u = u & b
+            u.setflags(write=False)
+            object.__setattr__(self, "unknown", u)
         object.__setattr__(self, "origin_xy", (float(self.origin_xy[0]), float(self.origin_xy[1])))
+
+    @property
+    def unknown_cells(self) -> int:
+        return 0 if self.unknown is None else int(np.count_nonzero(self.unknown))
+
+    def occupied(self) -> OccupancyGrid:
+        """The grid of what is known to be an obstacle (blocked minus unknown): the input of a
+        likelihood field. Itself when nothing is unknown."""
+        if not self.unknown_cells:
+            return self
+        return OccupancyGrid(self.blocked & ~self.unknown, self.resolution_m, self.origin_xy,
+                             source=f"{self.source}+occupied")
 
     # ----------------------------------------------------------------- geometry
     @property
@@ -251,7 +271,8 @@ def read_image(path: Path, max_cells: int) -> np.ndarray:
 
 
 def load_ros_map(path: str | Path, max_cells: int = 16_000_000) -> OccupancyGrid:
-    """ROS map_server YAML + image. Unknown cells (between the thresholds) count as blocked.
+    """ROS map_server YAML + image, in its ``mode`` (trinary, scale or raw; ``_occupancy``).
+    Unknown cells are blocked for the planner and the world, and marked ``unknown``.
 
     The origin's yaw must be 0 (map_server's maps are axis-aligned; a rotated origin is refused
     rather than silently ignored).
@@ -279,10 +300,32 @@ def load_ros_map(path: str | Path, max_cells: int = 16_000_000) -> OccupancyGrid
     if not (math.isfinite(res) and res > 0 and math.isfinite(ox) and math.isfinite(oy)):
         raise MapError(f"{p}: field 'resolution' must be > 0 and 'origin' finite")
     img = read_image((p.parent / str(meta["image"])).resolve(), max_cells)
+    mode = str(meta.get("mode", "trinary"))
+    if mode not in ("trinary", "scale", "raw"):
+        raise MapError(f"{p}: field 'mode': {mode!r} is not one of trinary, scale, raw")
+    blocked, unknown = _occupancy(img, meta, mode, p)
+    return OccupancyGrid(blocked[::-1].copy(), res, (ox, oy), source=str(p),
+                         unknown=unknown[::-1].copy())
+
+
+def _occupancy(img: np.ndarray, meta: dict, mode: str, p: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(blocked, unknown) from the grey levels as map_server reads them: ``trinary`` and
+    ``scale`` turn the pixel into an occupancy p (negate applies) and call it free below
+    ``free_thresh``, occupied above ``occupied_thresh`` and, between, unknown (``trinary``) or
+    partly occupied (``scale``: blocked here, for the planner and the world, but known);
+    ``raw`` takes the value as the occupancy in percent (0 free, 100 occupied, 255 unknown)."""
+    try:
+        free_t = float(meta.get("free_thresh", 0.196))
+        occ_t = float(meta.get("occupied_thresh", 0.65))
+    except (TypeError, ValueError):
+        raise MapError(f"{p}: fields 'free_thresh' and 'occupied_thresh' must be numbers") from None
+    if mode == "raw":
+        unknown = img >= 254.5
+        return (img >= occ_t * 100.0) | unknown, unknown
     occ = img / 255.0 if int(meta.get("negate", 0)) else (255.0 - img) / 255.0
-    free = occ < float(meta.get("free_thresh", 0.196))
-    unknown = int(np.count_nonzero(~free & (occ <= float(meta.get("occupied_thresh", 0.65)))))
-    return OccupancyGrid(~free[::-1].copy(), res, (ox, oy), source=str(p), unknown_cells=unknown)
+    free = occ < free_t
+    unknown = ~free & (occ <= occ_t) if mode == "trinary" else np.zeros_like(free)
+    return ~free, unknown
 
 
 def grid_from_config(cfg, base_dir: str | Path = ".") -> OccupancyGrid:

@@ -113,6 +113,7 @@ class LikelihoodField:
         if int(upsample) != upsample or upsample < 1:
             raise ValueError("upsample must be an integer >= 1")
         self.grid = grid
+        grid = grid.occupied()  # unknown cells are no obstacle to a beam (AMCL's field)
         self.upsample = int(upsample)
         if self.upsample > 1:
             # Same obstacles, cells split u x u: the distance transform (and so the field) gets

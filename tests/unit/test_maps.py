@@ -75,3 +75,49 @@ def test_bad_map_files(tmp_path):
     y.write_text("resolution: 0.05\n")
     with pytest.raises(MapError, match="'image' is missing"):
         load_ros_map(y)
+
+
+def _ros(tmp_path, pixels: np.ndarray, mode: str | None, **meta):
+    from PIL import Image
+
+    Image.fromarray(pixels.astype(np.uint8), mode="L").save(tmp_path / "m.png")
+    lines = ["image: m.png", "resolution: 0.1", "origin: [0, 0, 0]", "negate: 0",
+             "occupied_thresh: 0.65", "free_thresh: 0.196", *(f"{k}: {v}" for k, v in meta.items())]
+    if mode is not None:
+        lines.append(f"mode: {mode}")
+    (tmp_path / "m.yaml").write_text("\n".join(lines) + "\n")
+    from dfcoa_net.maps import load_ros_map
+
+    return load_ros_map(tmp_path / "m.yaml")
+
+
+def test_ros_map_modes_as_map_server_reads_them(tmp_path):
+    # one row: white (free), black (occupied), mid grey 205 (occupancy 0.2: unknown in trinary)
+    px = np.array([[254, 0, 205]])
+    tri = _ros(tmp_path, px, None)  # trinary is map_server's default
+    assert tri.blocked[0].tolist() == [False, True, True] and tri.unknown[0].tolist() == [
+        False, False, True] and tri.unknown_cells == 1
+    scale = _ros(tmp_path, px, "scale")  # partly occupied, known
+    assert scale.blocked[0].tolist() == [False, True, True] and scale.unknown_cells == 0
+    raw = _ros(tmp_path, np.array([[0, 100, 255, 30]]), "raw")  # percent, 255 unknown
+    assert raw.blocked[0].tolist() == [False, True, True, False]
+    assert raw.unknown[0].tolist() == [False, False, True, False]
+    with pytest.raises(MapError, match="mode"):
+        _ros(tmp_path, px, "fancy")
+
+
+def test_unknown_cells_are_no_obstacle_to_the_likelihood_field(tmp_path):
+    from dfcoa_net.config import MclConfig
+    from dfcoa_net.localization.likelihood_field import LikelihoodField
+
+    # a 2 x 4 m map: an occupied wall along the left edge, unknown space filling the right half
+    px = np.full((20, 40), 254)
+    px[:, 0] = 0
+    px[:, 20:] = 205
+    grid = _ros(tmp_path, px, "trinary")
+    field = LikelihoodField(grid, MclConfig())
+    near_unknown = np.array([[1.85, 1.0]])  # 0.15 m from the unknown half, 1.8 m from the wall
+    near_wall = np.array([[0.15, 1.0]])
+    assert field.log_prob_at(near_wall)[0] > field.log_prob_at(near_unknown)[0]
+    # the planner and the world still treat unknown as blocked
+    assert grid.is_blocked_world(np.array([[3.0, 1.0]]))[0]
