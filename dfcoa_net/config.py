@@ -187,6 +187,9 @@ class LeaderConfig(Strict):
     max_angular_speed_radps: PosFloat = 1.5
     goal_radius_m: PosFloat = 0.5
     plan_inflation_m: NonNegFloat = 1.3
+    # planning for the fleet: where no path has room for the formation, the room one robot
+    # needs (the formation squeezes, or files through); None: no second try
+    plan_fallback_inflation_m: NonNegFloat | None = 0.45
     plan_resolution_m: PosFloat = 0.1
     planner: PlannerConfig = PlannerConfig()
     # a patrol (docs/design.md section 12): from ``start`` through these points, each leg
@@ -591,9 +594,24 @@ class ConditionConfig(Strict):
     standby: bool = False
 
 
+class MapSweepConfig(Strict):
+    """A sweep over maps (docs/design.md section 8): every ROS map of ``ros_dir``, the
+    ``movingai`` maps (at ``cell_m``), ``random`` seeded obstacle fields of ``random_size_m``
+    at each of ``densities``; each with every fleet size of ``agents``, in one process."""
+
+    ros_dir: str | None = None  # relative to the experiment file
+    movingai: list[str] = []
+    cell_m: PosFloat = 0.5
+    random: Annotated[int, Field(ge=0, le=10_000)] = 0
+    random_size_m: Annotated[float, Field(ge=10, le=200)] = 25.0
+    densities: list[Annotated[float, Field(ge=0, lt=0.6)]] = [0.05, 0.1, 0.15, 0.2]
+    agents: Annotated[list[Annotated[int, Field(ge=1, le=64)]], Field(min_length=1)] = [4]
+
+
 class ExperimentConfig(Strict):
     """A fault-injection sweep (``dfcoa-net experiment FILE``): every condition on fresh
-    fleets, once per seed. ``scenario`` is a bundled name or a path relative to this file."""
+    fleets, once per seed; or, with ``maps``, a sweep over maps. ``scenario`` is a bundled name
+    or a path relative to this file."""
 
     name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]
     description: str = ""
@@ -603,4 +621,11 @@ class ExperimentConfig(Strict):
     speed: PosFloat = 1.0
     seeds: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=1)] = [1]
     duration_s: PosFloat | None = None  # override the scenario's cap
-    conditions: Annotated[list[ConditionConfig], Field(min_length=1)]
+    conditions: list[ConditionConfig] = []
+    maps: MapSweepConfig | None = None
+
+    @model_validator(mode="after")
+    def _what(self) -> ExperimentConfig:
+        if not self.conditions and self.maps is None:
+            raise ValueError("an experiment needs [[conditions]] or [maps]")
+        return self

@@ -33,17 +33,25 @@ class PlanningError(RuntimeError):
 
 
 def _leg(scenario: Scenario, grid: OccupancyGrid, a, b, fields: str) -> WorldPlan:
+    """One leg with room for the formation (``plan_inflation_m``), else with the room one
+    robot needs (``plan_fallback_inflation_m``): the fleet can squeeze or file through."""
     lc = scenario.leader
-    try:
-        wp = plan_world(grid, a, b, lc.planner, lc.plan_inflation_m, lc.plan_resolution_m)
-    except ValueError as exc:  # start or goal blocked, off the map, or with no free cell near
-        raise PlanningError(f"{scenario.name}: {exc} (fields {fields}, "
-                            f"leader.plan_inflation_m = {lc.plan_inflation_m})") from exc
-    if not wp.stats.found or len(wp.waypoints) < 2:
-        raise PlanningError(
-            f"{scenario.name}: no path from {tuple(a)} to {tuple(b)} "
-            f"with plan_inflation_m = {lc.plan_inflation_m} (fields {fields})")
-    return wp
+    tries = [lc.plan_inflation_m] + ([lc.plan_fallback_inflation_m] if (
+        lc.plan_fallback_inflation_m is not None
+        and lc.plan_fallback_inflation_m < lc.plan_inflation_m) else [])
+    for inflation in tries:
+        try:
+            wp = plan_world(grid, a, b, lc.planner, inflation, lc.plan_resolution_m)
+        except ValueError as exc:  # start or goal blocked, off the map, no free cell near
+            if inflation == tries[-1]:
+                raise PlanningError(f"{scenario.name}: {exc} (fields {fields}, "
+                                    f"leader.plan_inflation_m = {inflation})") from exc
+            continue
+        if wp.stats.found and len(wp.waypoints) >= 2:
+            return wp
+    raise PlanningError(
+        f"{scenario.name}: no path from {tuple(a)} to {tuple(b)} with plan_inflation_m = "
+        f"{' or '.join(f'{t:g}' for t in tries)} (fields {fields})")
 
 
 @dataclass(frozen=True)

@@ -123,6 +123,19 @@ def experiment(
     except ConfigError as exc:
         raise fail(str(exc)) from exc
     out_dir = out or default_run_dir(exp.name)
+    if exp.maps is not None:  # a sweep over maps, in this process
+        from dfcoa_net.ops.mapsweep import run_map_sweep
+
+        try:
+            rows = run_map_sweep(exp, path.parent, out_dir, progress=lambda k, n, r: console.print(
+                f"[{k}/{n}] {r['map']}, {r['agents']} agents: "
+                + ("ok" if r["success"] else f"FAIL ({r['reason']})"), highlight=False,
+                markup=False, soft_wrap=True))
+        except (ConfigError, MapError, ValueError) as exc:
+            raise fail(str(exc)) from exc
+        console.print((out_dir / "results.md").read_text(), markup=False, highlight=False)
+        console.print(f"results: {out_dir}", highlight=False)
+        raise typer.Exit(0 if all(r["success"] for r in rows) else 1)
     try:
         rows = run_experiment(exp, path.parent, out_dir, console=console, log=log_config(ctx))
     except (ConfigError, FaultSpecError, MapError, ValueError) as exc:

@@ -42,9 +42,10 @@ def write_outputs(rec: Recording, grid: OccupancyGrid, scenario: Scenario, run_d
 
 
 def simulate_to_dir(scenario: Scenario, grid: OccupancyGrid, run_dir: Path,
-                    plots: bool = True, console=None) -> dict:
+                    plots: bool = True, console=None, quiet: bool = False) -> dict:
     """``simulate``: the in-process engine on ``scenario`` (its fleet size and seed), into
-    ``run_dir``; returns the metrics. Nothing is written before the fleet is placed."""
+    ``run_dir``; returns the metrics. Nothing is written before the fleet is placed.
+    ``quiet``: no progress bar (a sweep prints its own line per run)."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from dfcoa_net.engine import build_fleet, run_simulation
@@ -56,7 +57,7 @@ def simulate_to_dir(scenario: Scenario, grid: OccupancyGrid, run_dir: Path,
     t0 = time.perf_counter()
     with Progress(TextColumn("[bold]simulate[/bold] {task.description}"), BarColumn(),
                   TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"), TimeElapsedColumn(),
-                  console=console, transient=False) as bar:
+                  console=console, transient=False, disable=quiet) as bar:
         task = bar.add_task(scenario.name, total=scenario.duration_s)
         rec = run_simulation(scenario, grid, fleet=fleet,
                              progress=lambda t, total: bar.update(task, completed=t))

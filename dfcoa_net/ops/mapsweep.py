@@ -1,0 +1,167 @@
+"""``dfcoa-net experiment FILE`` with ``[maps]``: the fleet on many maps (docs/design.md
+section 8, "Map sweeps").
+
+The maps are every ROS map of a folder, MovingAI maps scaled to metres, and seeded random
+obstacle fields (``dfcoa_net.mapgen``). On each, with each fleet size, the base scenario runs
+in one process (the ``simulate`` engine) into ``OUT/<map>/<n>a/``. A random field's fleet
+starts in its lower-left corner and ends in the upper-right one; on other maps, the start and
+goal are the farthest pair of points that ``mapgen.start_and_goal`` finds with room for the
+formation.
+
+A run succeeds when the formation reached the goal, with no collision and no agent stuck. A
+map where no start fits, or where the leader finds no path, is a row with its reason, not the
+end of the sweep. ``results.csv`` has one row per run, ``results.md`` the success table per map
+group; both are rewritten after every run.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+
+from dfcoa_net.config import ExperimentConfig, MapConfig, Scenario
+from dfcoa_net.control.formation import slot_offsets
+from dfcoa_net.fleet import StartPoseError
+from dfcoa_net.leader.core import PlanningError
+from dfcoa_net.loader import load_scenario, resolve_scenario
+from dfcoa_net.mapgen import random_field, start_and_goal
+from dfcoa_net.maps import MapError, grid_from_config
+from dfcoa_net.rundir.files import write_atomic
+
+COLUMNS = ("group", "map", "agents", "success", "reason", "goal_reached", "collisions",
+           "stuck", "stability_pct", "fce_rms_m", "time_to_goal_formation_s",
+           "time_to_goal_vl_s", "run_dir")
+
+
+def map_set(exp: ExperimentConfig, base_dir: Path) -> list[tuple[str, str, MapConfig]]:
+    """(group, name, map) of every map the sweep covers, in order."""
+    ms = exp.maps
+    out: list[tuple[str, str, MapConfig]] = []
+    if ms.ros_dir is not None:
+        folder = (base_dir / ms.ros_dir).resolve()
+        yamls = sorted(folder.rglob("*.yaml"))
+        if not yamls:
+            raise ValueError(f"[maps] ros_dir {folder}: no map_server YAML in it")
+        out += [("ros", y.stem, MapConfig(source="ros", path=str(y))) for y in yamls]
+    for m in ms.movingai:
+        p = (base_dir / m).resolve()
+        out.append(("movingai", p.stem, MapConfig(source="movingai", path=str(p),
+                                                   cell_m=ms.cell_m)))
+    rng = np.random.default_rng(exp.seeds[0])
+    for k in range(ms.random):
+        d = ms.densities[k % len(ms.densities)]
+        out.append((f"random {round(100 * d)} %", f"random-{k:03d}-{round(100 * d)}pct",
+                    random_field(ms.random_size_m, d, rng)))
+    return out
+
+
+def _scenario_on(base: Scenario, group: str, cfg: MapConfig, agents: int,
+                 rng: np.random.Generator) -> Scenario:
+    sc = base.with_overrides(**{"formation.n_agents": agents})
+    sc = Scenario.model_validate({**sc.model_dump(), "map": cfg.model_dump(), "faults": [],
+                                  "disturbances": []})
+    grid = grid_from_config(sc.map)
+    if group.startswith("random"):
+        size = cfg.width_m
+        start, goal = (2.5, 2.5), (size - 2.5, size - 2.5)
+    else:
+        # room for the formation in any heading (its farthest slot plus a body); a map too
+        # small for it gets the formation shrunk to what its roomiest place holds
+        r = sc.robot.body_radius_m
+        need = _radius_m(sc) + r
+        most = float(grid.distance_m.max())
+        if most < need:
+            f = max((most - r - 0.05 - 2 * grid.resolution_m) / (need - r), 0.2)
+            fc = sc.formation
+            sc = sc.with_overrides(**{"formation.width_m": fc.width_m * f,
+                                      "formation.length_m": fc.length_m * f,
+                                      "formation.spacing_m": fc.spacing_m * f})
+            need = _radius_m(sc) + r
+        start, goal = start_and_goal(grid, min(need + grid.resolution_m, most - 0.05), rng)
+    return Scenario.model_validate({**sc.model_dump(), "start": start, "goal": goal,
+                                    "start_heading_rad": None})
+
+
+def _radius_m(sc: Scenario) -> float:
+    offs = slot_offsets(sc.formation, sc.formation.n_agents)
+    return float(np.max(np.hypot(offs[:, 0], offs[:, 1])))
+
+
+def _row(group: str, name: str, agents: int, run_dir: Path, m: dict | None,
+         reason: str = "") -> dict:
+    row = {k: None for k in COLUMNS}
+    row.update(group=group, map=name, agents=agents, run_dir=str(run_dir), reason=reason)
+    if m is None:
+        row["success"] = False
+        return row
+    for k in ("goal_reached", "collisions", "stability_pct", "fce_rms_m",
+              "time_to_goal_formation_s", "time_to_goal_vl_s"):
+        row[k] = m.get(k)
+    row["stuck"] = len(m.get("stuck") or [])
+    row["success"] = bool(m["goal_reached"] and m["collisions"] == 0 and not row["stuck"])
+    if not row["success"]:
+        row["reason"] = "; ".join(m["verdict"]["failures"]) or "formation not at the goal"
+    return row
+
+
+def _write(out: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS)
+    w.writeheader()
+    w.writerows(rows)
+    write_atomic(out / "results.csv", buf.getvalue())
+    lines = ["| maps | agents | runs | success | collisions (runs) | stuck (runs) | stability "
+             "(mean) | FCE RMS (mean) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for key in dict.fromkeys((r["group"], r["agents"]) for r in rows):
+        rs = [r for r in rows if (r["group"], r["agents"]) == key]
+        ran = [r for r in rs if r["goal_reached"] is not None]
+
+        def mean(k, ran=ran):
+            v = [r[k] for r in ran if r[k] is not None]
+            return f"{np.mean(v):.2f}" if v else "-"
+
+        lines.append(f"| {key[0]} | {key[1]} | {len(rs)} | "
+                     f"{100 * sum(r['success'] for r in rs) / len(rs):.0f} % | "
+                     f"{sum(1 for r in ran if r['collisions'])} | "
+                     f"{sum(1 for r in ran if r['stuck'])} | {mean('stability_pct')} | "
+                     f"{mean('fce_rms_m')} |")
+    failed = [r for r in rows if not r["success"]]
+    lines += ["", f"{len(rows) - len(failed)} of {len(rows)} runs succeeded (formation at the "
+              "goal, no collision, no agent stuck)."]
+    if failed:
+        lines += ["", "| map | agents | why |", "|---|---:|---|"]
+        lines += [f"| {r['map']} | {r['agents']} | {r['reason']} |" for r in failed]
+    write_atomic(out / "results.md", "\n".join(lines) + "\n")
+
+
+def run_map_sweep(exp: ExperimentConfig, base_dir: Path, out: Path, progress=None) -> list[dict]:
+    from dfcoa_net.rundir.outputs import simulate_to_dir
+
+    path = resolve_scenario(exp.scenario) if not (base_dir / exp.scenario).exists() else (
+        base_dir / exp.scenario)
+    base, _ = load_scenario(path)
+    if exp.duration_s is not None:
+        base = base.with_overrides(duration_s=exp.duration_s)
+    base = base.with_overrides(seed=exp.seeds[0])
+    maps = map_set(exp, base_dir)
+    rows: list[dict] = []
+    rng = np.random.default_rng(exp.seeds[0] + 1)
+    out.mkdir(parents=True, exist_ok=True)
+    total = len(maps) * len(exp.maps.agents)
+    for group, name, cfg in maps:
+        for n in exp.maps.agents:
+            run_dir = out / name / f"{n}a"
+            try:
+                sc = _scenario_on(base, group, cfg, n, rng)
+                grid = grid_from_config(sc.map)
+                m = simulate_to_dir(sc, grid, run_dir, plots=False, console=None, quiet=True)
+                rows.append(_row(group, name, n, run_dir, m))
+            except (StartPoseError, PlanningError, MapError, ValueError) as exc:
+                rows.append(_row(group, name, n, run_dir, None, str(exc).split(": ", 1)[-1]))
+            _write(out, rows)
+            if progress is not None:
+                progress(len(rows), total, rows[-1])
+    return rows
