@@ -17,32 +17,47 @@ from dfcoa_net.config import MapConfig
 from dfcoa_net.maps import OccupancyGrid
 
 
+# a random field's start and goal lie this far in from two walls: room for an 8-UGV rectangle
+# (its farthest slot 3.2 m from the VL) in any heading
+FIELD_INSET_M = 4.0
+
+
+def field_start_goal(size_m: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Where a random field's fleet starts (lower left) and ends (upper right)."""
+    return (FIELD_INSET_M, FIELD_INSET_M), (size_m - FIELD_INSET_M, size_m - FIELD_INSET_M)
+
+
 def random_field(size_m: float, density: float, rng: np.random.Generator,
-                 resolution_m: float = 0.1, corner_m: float = 4.0,
+                 resolution_m: float = 0.1, keep_free_m: float = 4.0,
                  max_obstacle_m: float = 2.0) -> MapConfig:
     """A ``size_m`` square with obstacles (half rectangles, half discs, 0.3-``max_obstacle_m``
-    across) covering ``density`` of its area, none within ``corner_m`` of the start corner
-    (lower left) or the goal corner (upper right)."""
+    across) covering ``density`` of its cells, none within ``keep_free_m`` of the start or the
+    goal (``field_start_goal``)."""
     if not 0.0 <= density < 0.6:
         raise ValueError(f"density {density}: use 0 to 0.6")
     rects, circles = [], []
-    area, target = 0.0, density * size_m * size_m
-    corners = np.array([[0.0, 0.0], [size_m, size_m]])
+    # the covered share is measured on the map's own cells, so overlaps do not count twice
+    n = int(round(size_m / resolution_m))
+    xs = (np.arange(n) + 0.5) * resolution_m
+    X, Y = np.meshgrid(xs, xs)
+    covered = np.zeros((n, n), dtype=bool)
+    ends = np.array(field_start_goal(size_m))
     tries = 0
-    while area < target and tries < 100_000:
+    while covered.mean() < density and tries < 100_000:
         tries += 1
         cx, cy = rng.uniform(0.0, size_m, 2)
-        a = rng.uniform(0.3, max_obstacle_m)
-        if np.min(np.hypot(*(corners - [cx, cy]).T)) < corner_m + a:
+        a, b = rng.uniform(0.3, max_obstacle_m, 2)
+        if np.min(np.hypot(*(ends - [cx, cy]).T)) < keep_free_m + max(a, b):
             continue
         if rng.random() < 0.5:
-            b = rng.uniform(0.3, max_obstacle_m)
-            rects.append((round(cx - a / 2, 3), round(cy - b / 2, 3), round(cx + a / 2, 3),
-                          round(cy + b / 2, 3)))
-            area += a * b
+            r = (round(cx - a / 2, 3), round(cy - b / 2, 3), round(cx + a / 2, 3),
+                 round(cy + b / 2, 3))
+            rects.append(r)
+            covered |= (X >= r[0]) & (X <= r[2]) & (Y >= r[1]) & (Y <= r[3])
         else:
-            circles.append((round(cx, 3), round(cy, 3), round(a / 2, 3)))
-            area += np.pi * (a / 2) ** 2
+            c = (round(cx, 3), round(cy, 3), round(a / 2, 3))
+            circles.append(c)
+            covered |= (X - c[0]) ** 2 + (Y - c[1]) ** 2 <= c[2] ** 2
     return MapConfig(source="shapes", width_m=size_m, height_m=size_m,
                      resolution_m=resolution_m, rects=rects, circles=circles)
 

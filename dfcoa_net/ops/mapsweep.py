@@ -4,9 +4,9 @@ section 8, "Map sweeps").
 The maps are every ROS map of a folder, MovingAI maps scaled to metres, and seeded random
 obstacle fields (``dfcoa_net.mapgen``). On each, with each fleet size, the base scenario runs
 in one process (the ``simulate`` engine) into ``OUT/<map>/<n>a/``. A random field's fleet
-starts in its lower-left corner and ends in the upper-right one; on other maps, the start and
-goal are the farthest pair of points that ``mapgen.start_and_goal`` finds with room for the
-formation.
+starts near its lower-left corner and ends near the upper-right one (``field_start_goal``); on
+other maps, the start and goal are the farthest pair of points that ``mapgen.start_and_goal``
+finds with room for the formation (a map too small for it gets the formation shrunk).
 
 A run succeeds when the formation reached the goal, with no collision and no agent stuck. A
 map where no start fits, or where the leader finds no path, is a row with its reason, not the
@@ -27,7 +27,7 @@ from dfcoa_net.control.formation import slot_offsets
 from dfcoa_net.fleet import StartPoseError
 from dfcoa_net.leader.core import PlanningError
 from dfcoa_net.loader import load_scenario, resolve_scenario
-from dfcoa_net.mapgen import random_field, start_and_goal
+from dfcoa_net.mapgen import field_start_goal, random_field, start_and_goal
 from dfcoa_net.maps import MapError, grid_from_config
 from dfcoa_net.rundir.files import write_atomic
 
@@ -65,8 +65,7 @@ def _scenario_on(base: Scenario, group: str, cfg: MapConfig, agents: int,
                                   "disturbances": []})
     grid = grid_from_config(sc.map)
     if group.startswith("random"):
-        size = cfg.width_m
-        start, goal = (2.5, 2.5), (size - 2.5, size - 2.5)
+        start, goal = field_start_goal(cfg.width_m)
     else:
         # room for the formation in any heading (its farthest slot plus a body); a map too
         # small for it gets the formation shrunk to what its roomiest place holds
