@@ -16,7 +16,6 @@ from scipy import ndimage
 from dfcoa_net.config import MapConfig
 from dfcoa_net.maps import OccupancyGrid
 
-
 # a random field's start and goal lie this far in from two walls: room for an 8-UGV rectangle
 # (its farthest slot 3.2 m from the VL) in any heading
 FIELD_INSET_M = 4.0
