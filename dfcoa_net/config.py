@@ -320,6 +320,11 @@ class MclConfig(Strict):
     kld_z: Annotated[float, Field(gt=0, lt=1)] = 0.99
     kld_bin_m: PosFloat = 0.2
     kld_bin_rad: PosFloat = math.radians(10)
+    # lose and recover (AMCL's): short- and long-term averages of the scan likelihood; while
+    # the short one is below the long one, random particles replace a share 1 - fast / slow
+    # at resampling (AMCL suggests 0.001 and 0.1; 0 and 0: off, the paper's filter)
+    recovery_alpha_slow: Annotated[float, Field(ge=0, le=1)] = 0.0
+    recovery_alpha_fast: Annotated[float, Field(ge=0, le=1)] = 0.0
     sensor_range_max_m: PosFloat = 10.0
     # split each map cell u x u before the distance transform: 1 is the paper's model (error
     # floor ~5 cm at 0.1 m cells), 2 measured ~2.3 cm at the same update cost

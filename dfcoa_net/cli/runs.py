@@ -174,6 +174,9 @@ def localize(
     seeds: Annotated[int, typer.Option(min=1, max=100, help="Runs, seeds 0..N-1.")] = 5,
     particles: Annotated[int, typer.Option(min=10, max=100_000, help="Particle floor (and "
                                            "initial count).")] = 1000,
+    start_offset_m: Annotated[float, typer.Option(
+        min=0.0, max=1000.0, help="Start the filter this far off the first corrected pose (a "
+        "robot that starts lost: lose and recover).")] = 0.0,
     out: Annotated[Path | None, typer.Option(
         help="Output directory (default runs/<utc>-localize-<log>).")] = None,
 ) -> None:
@@ -202,11 +205,12 @@ def localize(
                   f"{parsed.max_range_m:g} m; map {grid.cols}x{grid.rows} cells at "
                   f"{grid.resolution_m} m", highlight=False, soft_wrap=True)
     summary, runs = run_localize(
-        parsed, grid, MclConfig(), list(range(seeds)), particles,
+        parsed, grid, MclConfig(), list(range(seeds)), particles, start_offset_m=start_offset_m,
         progress=lambda r: console.print(
             f"seed {r['seed']}: position RMS {r['position_rms_m']:.3f} m (max "
             f"{r['position_max_m']:.2f}), heading RMS {r['heading_rms_deg']:.2f} deg, lost "
-            f"{100 * r['lost_fraction']:.1f} % of scans, update {r['update_ms_p50']:.2f} ms "
+            f"{100 * r['lost_fraction']:.1f} % of scans, on track from scan "
+            f"{r['on_track_from_scan']}, update {r['update_ms_p50']:.2f} ms "
             f"p50 / {r['update_ms_p99']:.2f} ms p99", highlight=False, soft_wrap=True))
     out_dir = out or default_run_dir(f"localize-{name}")
     write_localize(out_dir, name, parsed, grid, summary, runs)

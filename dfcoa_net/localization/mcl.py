@@ -15,6 +15,10 @@ One step, as MATLAB and ROS AMCL do it:
    dropped) to the log-weights, and takes the weighted estimate.
 3. Every ``resampling_interval`` updates the set is resampled: KLD-sampling picks the count in
    [particle_min, particle_max], low-variance resampling draws it (``resampling.py``).
+4. Lose and recover (AMCL's, off unless ``recovery_alpha_slow`` and ``_fast`` are set): the
+   mean per-beam likelihood of the particles feeds a slow and a fast average; while the fast
+   one is below the slow one (the scans suddenly fit worse: a kidnapped or lost robot), a share
+   1 - fast / slow of the resampled set is drawn uniformly over the map's free cells.
 Global localisation is off (Algorithm 3: ``GlobalLocalization = false``): particles start around
 the given pose.
 
@@ -119,6 +123,8 @@ class Mcl:
                                bin_m=cfg.kld_bin_m, bin_rad=cfg.kld_bin_rad)
         self._thresholds = tuple(float(t) for t in cfg.update_thresholds)
         self._workspace = LikelihoodWorkspace()
+        self._w_slow = self._w_fast = 0.0  # the likelihood averages of lose-and-recover
+        self._free_cells: np.ndarray | None = None
         self._beam_key: tuple | None = None
         self._beam_idx = np.zeros(0, dtype=np.int64)
         self._beam_cos = self._beam_sin = np.zeros(0)
@@ -162,6 +168,7 @@ class Mcl:
         self._logw = np.zeros(len(p))
         self._odom_ref: np.ndarray | None = None
         self._updates = 0
+        self._w_slow = self._w_fast = 0.0
         self._est_pose, self._est_cov = weighted_pose_stats(p, np.ones(len(p)))
 
     # ------------------------------------------------------------------------ stepping
@@ -184,6 +191,7 @@ class Mcl:
         beams = self.beam_endpoints(ranges_m, angle_min_rad, angle_increment_rad)
         if len(beams):
             ll = self.field.log_likelihood(self._particles, beams, self._workspace)
+            self._track_likelihood(ll, len(beams))
             w = kernels.add_log_weights(self._logw, ll)  # logw near 0 at its maximum
         else:
             w = kernels.shift_log_weights(self._logw)
@@ -198,6 +206,42 @@ class Mcl:
         idx = low_variance_resample(w, n, self._rng)
         self._particles = self._particles[idx]
         self._logw = np.zeros(n)
+        share = self.recovery_share
+        if share > 0:
+            k = int(self._rng.binomial(n, share))
+            if k:
+                self._particles[self._rng.choice(n, k, replace=False)] = self._random_poses(k)
+
+    @property
+    def recovery_share(self) -> float:
+        """The share of particles the next resampling draws at random (lose and recover)."""
+        if not (self.cfg.recovery_alpha_slow > 0 and self.cfg.recovery_alpha_fast > 0):
+            return 0.0
+        return max(0.0, 1.0 - self._w_fast / self._w_slow) if self._w_slow > 0 else 0.0
+
+    def _track_likelihood(self, ll: np.ndarray, n_beams: int) -> None:
+        a_s, a_f = self.cfg.recovery_alpha_slow, self.cfg.recovery_alpha_fast
+        if not (a_s > 0 and a_f > 0):
+            return
+        # the average likelihood of the set, per beam (a product over hundreds of beams
+        # underflows): log-mean-exp of the scan log-likelihoods, divided by the beams
+        m = float(np.max(ll))
+        w_avg = math.exp((m + math.log(float(np.mean(np.exp(ll - m))))) / n_beams)
+        if self._w_slow == 0.0:
+            self._w_slow = self._w_fast = w_avg
+        self._w_slow += a_s * (w_avg - self._w_slow)
+        self._w_fast += a_f * (w_avg - self._w_fast)
+
+    def _random_poses(self, k: int) -> np.ndarray:
+        """``k`` poses uniform over the map's free cells, any heading."""
+        grid = self.field.grid
+        if self._free_cells is None:
+            self._free_cells = np.flatnonzero(~grid.blocked.ravel())
+        cells = self._rng.choice(self._free_cells, k)
+        rows, cols = np.divmod(cells, grid.cols)
+        xy = grid.cell_to_world(np.column_stack([cols, rows]))
+        xy = xy + self._rng.uniform(-0.5, 0.5, (k, 2)) * grid.resolution_m
+        return np.column_stack([xy, self._rng.uniform(-np.pi, np.pi, k)])
 
     def beam_endpoints(self, ranges_m, angle_min_rad: float, angle_increment_rad: float
                         ) -> np.ndarray:

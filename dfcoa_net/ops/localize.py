@@ -9,7 +9,8 @@ odometry, and is scored per scan: position and heading error, lost track (positi
 above ``lost_m``), and the wall time of each update.
 
 The sensor model takes the sensor's range from the log (its no-return reading), every beam of
-the scan, and ``particles`` as its floor: measured on the three Radish logs of the project's
+the scan, lose-and-recover with AMCL's suggested averages (0.001, 0.1), and ``particles`` as
+its floor: measured on the three Radish logs of the project's
 data, the fleet's paper values (10 m, 120 beams, [50, 5000] particles) lose track on most
 seeds, and 1000 particles hold every seed (docs/results.md "MCL on real laser logs").
 """
@@ -41,7 +42,13 @@ class SeedRun:
     def figures(self, log: LaserLog, lost_m: float) -> dict:
         pos = np.hypot(*(self.estimates[:, :2] - log.truth[:, :2]).T)
         head = np.abs(wrap_angle(self.estimates[:, 2] - log.truth[:, 2]))
-        return {"seed": self.seed, "position_rms_m": float(np.sqrt(np.mean(pos ** 2))),
+        held = np.flatnonzero(pos <= lost_m)
+        # from the first scan on which it is on track (a robot that starts lost), and from then
+        # on whether it ever lost it again
+        on = int(held[0]) if len(held) else None
+        return {"seed": self.seed, "on_track_from_scan": on,
+                "lost_after_on_track": bool(on is not None and np.any(pos[on:] > lost_m)),
+                "position_rms_m": float(np.sqrt(np.mean(pos ** 2))),
                 "position_max_m": float(pos.max()),
                 "heading_rms_deg": float(np.degrees(np.sqrt(np.mean(head ** 2)))),
                 "lost_fraction": float(np.mean(pos > lost_m)),
@@ -58,13 +65,19 @@ def localize_config(log: LaserLog, base: MclConfig, particles: int) -> tuple[Mcl
     cfg = base.model_copy(update={
         "sensor_range_max_m": log.max_range_m, "num_beams": log.n_beams,
         "particle_min": particles, "initial_particles": particles,
-        "particle_max": max(base.particle_max, particles)})
+        "particle_max": max(base.particle_max, particles),
+        # lose and recover with AMCL's suggested averages (a real robot can be kidnapped)
+        "recovery_alpha_slow": base.recovery_alpha_slow or 0.001,
+        "recovery_alpha_fast": base.recovery_alpha_fast or 0.1})
     return MclConfig.model_validate(cfg.model_dump()), lidar
 
 
 def run_seed(log: LaserLog, grid: OccupancyGrid, cfg: MclConfig, lidar: LidarConfig,
-             seed: int) -> SeedRun:
-    mcl = Mcl(grid, cfg, lidar, log.truth[0], np.random.default_rng(seed))
+             seed: int, start_offset_m: float = 0.0) -> SeedRun:
+    """One run; ``start_offset_m``: the filter starts this far off (+x) the first corrected
+    pose, with its usual tight covariance: a robot that starts lost must recover."""
+    start = log.truth[0] + np.array([start_offset_m, 0.0, 0.0])
+    mcl = Mcl(grid, cfg, lidar, start, np.random.default_rng(seed))
     est = np.empty_like(log.truth)
     ms = np.empty(len(log.t_s))
     for k in range(len(log.t_s)):
@@ -77,18 +90,20 @@ def run_seed(log: LaserLog, grid: OccupancyGrid, cfg: MclConfig, lidar: LidarCon
 
 
 def localize(log: LaserLog, grid: OccupancyGrid, base: MclConfig, seeds: list[int],
-             particles: int = 1000, lost_m: float = 1.0, progress=None) -> tuple[dict, list]:
+             particles: int = 1000, lost_m: float = 1.0, progress=None,
+             start_offset_m: float = 0.0) -> tuple[dict, list]:
     cfg, lidar = localize_config(log, base, particles)
     runs = []
     for s in seeds:
-        runs.append(run_seed(log, grid, cfg, lidar, s))
+        runs.append(run_seed(log, grid, cfg, lidar, s, start_offset_m))
         if progress is not None:
             progress(runs[-1].figures(log, lost_m))
     rows = [r.figures(log, lost_m) for r in runs]
     odo = np.hypot(*(log.odometry[:, :2] - log.truth[:, :2]).T)
     summary = {
         "scans": len(log.t_s), "beams": log.n_beams, "max_range_m": log.max_range_m,
-        "particles": particles, "lost_m": lost_m, "map_cells": [grid.cols, grid.rows],
+        "particles": particles, "lost_m": lost_m, "start_offset_m": start_offset_m,
+        "map_cells": [grid.cols, grid.rows],
         "map_resolution_m": grid.resolution_m,
         "raw_odometry_error_m": {"rms": float(np.sqrt(np.mean(odo ** 2))),
                                  "max": float(odo.max())},

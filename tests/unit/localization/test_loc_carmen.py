@@ -85,3 +85,19 @@ def test_mcl_follows_the_corrected_poses_of_a_real_log(shared_data, name):
     assert row["lost_fraction"] == 0.0 and row["position_rms_m"] <= 0.2
     # the raw odometry alone drifts far away: the filter is what holds the track
     assert summary["raw_odometry_error_m"]["max"] > 1.0
+
+
+def test_a_filter_that_starts_lost_recovers_with_lose_and_recover(shared_data):
+    """Started 3 m off the first corrected pose (a kidnapped robot), the filter finds the
+    track again with AMCL's lose-and-recover, and does not without it (aces, seed 1)."""
+    from dfcoa_net.ops.localize import localize_config, run_seed
+
+    log = _log(shared_data, "aces")
+    grid = map_from_log(log)
+    cfg, lidar = localize_config(log, MclConfig(), 1000)
+    assert cfg.recovery_alpha_slow > 0 and cfg.recovery_alpha_fast > 0
+    off = cfg.model_copy(update={"recovery_alpha_slow": 0.0, "recovery_alpha_fast": 0.0})
+    with_r = run_seed(log, grid, cfg, lidar, 1, start_offset_m=3.0).figures(log, 1.0)
+    without = run_seed(log, grid, off, lidar, 1, start_offset_m=3.0).figures(log, 1.0)
+    assert with_r["on_track_from_scan"] is not None and not with_r["lost_after_on_track"]
+    assert without["on_track_from_scan"] is None or without["lost_after_on_track"]
