@@ -22,7 +22,7 @@ import numpy as np
 
 from dfcoa_net.config import Scenario
 from dfcoa_net.control import kernels as control_kernels
-from dfcoa_net.control.formation import slot_targets
+from dfcoa_net.control.formation import adapted_offsets, slot_targets
 from dfcoa_net.control.law import formation_law
 from dfcoa_net.control.neighbours import NeighbourDetector
 from dfcoa_net.control.squeeze import SlotSqueezer
@@ -48,10 +48,14 @@ class AgentCore:
         rng: np.random.Generator,
         likelihood_field=None,
         initial_cov: np.ndarray | None = None,
+        column_slot: np.ndarray | None = None,
     ):
         self.agent_id = agent_id
         self._sc = scenario
         self.slot = np.asarray(slot, dtype=float)
+        # its place when the leader files the formation into a column (formation.adapt)
+        self.column_slot = (np.zeros(2) if column_slot is None
+                            else np.asarray(column_slot, dtype=float))
         self.mcl = Mcl(likelihood_field if likelihood_field is not None else grid, scenario.mcl,
                        scenario.lidar, np.asarray(initial_pose, dtype=float), rng,
                        initial_cov=initial_cov)
@@ -89,7 +93,7 @@ class AgentCore:
         else:
             reason = None
         if reason is None:
-            slot = self._squeezer.slot(self.slot, vl.pose, vl.twist)
+            slot = self._squeezer.slot(self._shaped_slot(vl), vl.pose, vl.twist)
             target = slot_targets(vl.pose, slot)
             law = formation_law(est.pose, vl.pose, vl.twist, slot, sc.controller)
             e_x, e_y = law.e_x, law.e_y
@@ -111,6 +115,14 @@ class AgentCore:
                              float(e_x), float(e_y), mode, int(est.n_particles),
                              neighbours.copy(), float(steer), compute_s)
         return cmd, status
+
+    def _shaped_slot(self, vl: VLState) -> np.ndarray:
+        """This agent's slot in the shape the leader announced (its scale across the path,
+        its share of a column); the nominal slot itself while the shape is the nominal one."""
+        if vl.lateral_scale == 1.0 and vl.column == 0.0:
+            return self.slot
+        return adapted_offsets(self.slot[None], self.column_slot[None], vl.lateral_scale,
+                               vl.column)[0]
 
 
 def _reframe(points: np.ndarray, old_pose: np.ndarray, new_pose: np.ndarray) -> np.ndarray:

@@ -228,6 +228,12 @@ class FormationConfig(Strict):
     squeeze_margin_m: NonNegFloat = 0.3
     squeeze_min_factor: Annotated[float, Field(ge=0, le=1)] = 0.3
     squeeze_steps: Annotated[int, Field(ge=2, le=64)] = 15
+    # the leader scales the formation across its path, or files it into a column, where the
+    adapt: bool = False  # space ahead cannot hold it (leader/shaper.py); off: the paper
+    adapt_margin_m: NonNegFloat = 0.3  # kept clear beside the outer bodies
+    adapt_lookahead_m: NonNegFloat = 2.0  # looked ahead of the formation's front
+    adapt_rate_per_s: PosFloat = 0.4  # how fast scale and column change
+    adapt_column_below: Annotated[float, Field(ge=0, le=1)] = 0.4  # a scale under this: column
 
 
 class ControllerConfig(Strict):
@@ -320,9 +326,8 @@ class MclConfig(Strict):
     kld_z: Annotated[float, Field(gt=0, lt=1)] = 0.99
     kld_bin_m: PosFloat = 0.2
     kld_bin_rad: PosFloat = math.radians(10)
-    # lose and recover (AMCL's): short- and long-term averages of the scan likelihood; while
-    # the short one is below the long one, random particles replace a share 1 - fast / slow
-    # at resampling (AMCL suggests 0.001 and 0.1; 0 and 0: off, the paper's filter)
+    # lose and recover (AMCL's; it suggests 0.001 and 0.1; 0: off, the paper's filter): random
+    # particles replace a share 1 - fast / slow of the likelihood averages at resampling
     recovery_alpha_slow: Annotated[float, Field(ge=0, le=1)] = 0.0
     recovery_alpha_fast: Annotated[float, Field(ge=0, le=1)] = 0.0
     sensor_range_max_m: PosFloat = 10.0
@@ -460,8 +465,7 @@ class MetricsConfig(Strict):
     tau_c_m: PosFloat = 0.5
     tau_s_m: PosFloat = 0.5
     fste_window_s: PosFloat = 2.0
-    # an agent at least tau_c_m off its slot that drove less than stuck_move_m in a window this
-    # long is stuck (metrics.progress; the verdict fails)
+    # off its slot (tau_c_m), under stuck_move_m driven in this long: stuck (metrics.progress)
     stuck_window_s: PosFloat = 20.0
     stuck_move_m: PosFloat = 0.5
     # R sums ordered pairs i != j (Eq. 11 as printed), so each pair counts twice: lambda1 = 0.5
@@ -600,9 +604,8 @@ class ConditionConfig(Strict):
 
 
 class MapSweepConfig(Strict):
-    """A sweep over maps (docs/design.md section 8): every ROS map of ``ros_dir``, the
-    ``movingai`` maps (at ``cell_m``), ``random`` seeded obstacle fields of ``random_size_m``
-    at each of ``densities``; each with every fleet size of ``agents``, in one process."""
+    """A sweep over maps (docs/design.md section 8): ROS maps of ``ros_dir``, ``movingai``
+    maps, ``random`` seeded fields; each with every fleet size of ``agents``, in one process."""
 
     ros_dir: str | None = None  # relative to the experiment file
     movingai: list[str] = []
@@ -611,6 +614,7 @@ class MapSweepConfig(Strict):
     random_size_m: Annotated[float, Field(ge=10, le=200)] = 25.0
     densities: list[Annotated[float, Field(ge=0, lt=0.6)]] = [0.05, 0.1, 0.15, 0.2]
     agents: Annotated[list[Annotated[int, Field(ge=1, le=64)]], Field(min_length=1)] = [4]
+    adapt: bool = False  # the formation adapts to the space (formation.adapt) on every map
 
 
 class ExperimentConfig(Strict):

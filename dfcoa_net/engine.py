@@ -20,6 +20,7 @@ from dfcoa_net.agents.core import AgentCore
 from dfcoa_net.config import Scenario
 from dfcoa_net.fleet import StopRule, fleet_setup, make_agent, make_world
 from dfcoa_net.leader.core import VirtualLeader
+from dfcoa_net.leader.shaper import shaper_for
 from dfcoa_net.localization import LikelihoodField
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.planning import WorldPlan
@@ -45,7 +46,8 @@ def build_fleet(scenario: Scenario, grid: OccupancyGrid) -> Fleet:
     field = LikelihoodField(grid, scenario.mcl)
     agents = [make_agent(setup, i + 1, field) for i in range(setup.n_agents)]
     return Fleet(scenario, grid, setup.plan, setup.offsets, make_world(setup),
-                 VirtualLeader(scenario, setup.plan), agents)
+                 VirtualLeader(scenario, setup.plan,
+                               shaper=shaper_for(scenario, grid, setup.plan)), agents)
 
 
 @dataclass

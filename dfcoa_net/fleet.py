@@ -16,7 +16,7 @@ import numpy as np
 
 from dfcoa_net.agents.core import AgentCore, warmup
 from dfcoa_net.config import Scenario
-from dfcoa_net.control.formation import slot_offsets, slot_targets
+from dfcoa_net.control.formation import column_offsets, slot_offsets, slot_targets
 from dfcoa_net.leader.core import VirtualLeader, make_plan
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.planning import WorldPlan
@@ -100,10 +100,11 @@ def make_agent(setup: Setup, agent_id: int, likelihood_field=None,
     # declares itself alive, so no tick pays for compilation
     warmup()
     i = agent_id - 1
+    column = column_offsets(setup.offsets, setup.scenario.formation.spacing_m)[i]
     return AgentCore(agent_id, setup.scenario, setup.grid, setup.offsets[i],
                      setup.poses0[i] if pose is None else pose,
                      agent_rng(setup.seed, agent_id), likelihood_field=likelihood_field,
-                     initial_cov=cov)
+                     initial_cov=cov, column_slot=column)
 
 
 def warm_kernels() -> float:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dfcoa_net.control.formation import adapted_offsets, column_offsets
 from dfcoa_net.planning import WorldPlan
 from dfcoa_net.state import AgentStatus, VLState
 
@@ -34,6 +35,8 @@ class Recording:
     vl_pose: list | np.ndarray = field(default_factory=list)  # (T, 3)
     vl_twist: list | np.ndarray = field(default_factory=list)  # (T, 2)
     vl_goal: list | np.ndarray = field(default_factory=list)  # (T,)
+    # the formation's shape the VL announced: (T, 2) lateral scale, column share
+    vl_shape: list | np.ndarray = field(default_factory=list)
     est_pose: list | np.ndarray = field(default_factory=list)  # (T, N, 3), nan = no status
     est_cov_diag: list | np.ndarray = field(default_factory=list)  # (T, N, 3)
     err: list | np.ndarray = field(default_factory=list)  # (T, N, 2) e_x, e_y
@@ -56,6 +59,7 @@ class Recording:
     # networked runs: every control-loop histogram the world sent (``hdr`` messages), added
     # up, as HdrHistogram's encoding; metrics.json's latency comes from it (design 12)
     latency_hdr: str | None = None
+    column_spacing_m: float = 1.5  # formation.spacing_m: a column's slots, when it adapts
 
     @classmethod
     def empty(cls, scenario, offsets, plan: WorldPlan, run_mode: str):
@@ -66,7 +70,8 @@ class Recording:
         return cls(scenario.name, scenario.formation.n_agents, scenario.seed, run_mode,
                    scenario.dt_s,
                    np.asarray(scenario.goal, dtype=float), np.asarray(offsets, dtype=float),
-                   np.asarray(plan.waypoints, dtype=float), stats)
+                   np.asarray(plan.waypoints, dtype=float), stats,
+                   column_spacing_m=scenario.formation.spacing_m)
 
     def append(self, t_s: float, poses, twists, alive, vl: VLState,
                statuses: dict[int, AgentStatus], cmds, collisions, latency_ms=None,
@@ -81,6 +86,7 @@ class Recording:
         self.vl_pose.append(np.array(vl.pose, dtype=float))
         self.vl_twist.append(np.array(vl.twist, dtype=float))
         self.vl_goal.append(bool(vl.goal_reached))
+        self.vl_shape.append((float(vl.lateral_scale), float(vl.column)))
         sts = [statuses.get(i + 1) for i in range(n)]
         self.est_pose.append(np.array([s.pose_est if s else nan3 for s in sts]))
         self.est_cov_diag.append(np.array([np.diag(s.cov) if s else nan3 for s in sts]))
@@ -102,7 +108,7 @@ class Recording:
         index = {m: i for i, m in enumerate(mode_names)}
         self.mode = np.array([[index.get(m, -1) for m in row] for row in self.mode], dtype=int)
         for name in ("t_s", "poses", "twists", "alive", "vl_pose", "vl_twist", "vl_goal",
-                     "est_pose", "est_cov_diag", "err", "steer", "n_particles", "cmd",
+                     "vl_shape", "est_pose", "est_cov_diag", "err", "steer", "n_particles", "cmd",
                      "latency_ms", "deadline_misses", "compute_ms"):
             setattr(self, name, np.asarray(getattr(self, name)))
         return self
@@ -111,7 +117,16 @@ class Recording:
     def ticks(self) -> int:
         return len(self.t_s)
 
+    def slots(self) -> np.ndarray:
+        """The slots the fleet was asked to hold: ``offsets`` (N, 2) while the shape stayed
+        nominal, else (T, N, 2) in the shape of every tick (``formation.adapt``)."""
+        shape = np.asarray(self.vl_shape, dtype=float).reshape(-1, 2)
+        if len(shape) == 0 or (np.all(shape[:, 0] == 1.0) and np.all(shape[:, 1] == 0.0)):
+            return self.offsets
+        return adapted_offsets(self.offsets, column_offsets(self.offsets, self.column_spacing_m),
+                               shape[:, 0], shape[:, 1])
+
     # the array fields, in the order ``arrays.npz`` keeps them
     ARRAYS = ("goal", "offsets", "plan_waypoints", "t_s", "poses", "twists", "alive", "vl_pose",
-              "vl_twist", "vl_goal", "est_pose", "est_cov_diag", "err", "mode", "steer",
+              "vl_twist", "vl_goal", "vl_shape", "est_pose", "est_cov_diag", "err", "mode", "steer",
               "n_particles", "cmd", "latency_ms", "deadline_misses", "compute_ms")

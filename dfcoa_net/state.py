@@ -77,6 +77,10 @@ class VLState:
     progress: float = wire(Float(0, 1))  # along the plan (a patrol: along this lap)
     lap: int = wire(Int(), default=0)  # a patrol's lap: 0 the lead-in, then 1, 2, ... round
     due_s: float = wire(SECONDS, default=0.0)  # the clock's ``due_s`` of this tick (0: none)
+    # the formation's shape for this tick (docs/design.md section 5, "Formation shape"): its
+    # scale across the path, and how far it has filed into a column (0: none, 1: all)
+    lateral_scale: float = wire(Float(0, 1), default=1.0)
+    column: float = wire(Float(0, 1), default=0.0)
 
 
 @message("vl_plan")

@@ -114,8 +114,10 @@ class VirtualLeader:
     """The VL's state between ticks: its pose, its pure-pursuit follower and the goal flag."""
 
     def __init__(self, scenario: Scenario, plan: WorldPlan, pose: np.ndarray | None = None,
-                 progress: float = 0.0, goal_reached: bool = False, lap: int = 0):
+                 progress: float = 0.0, goal_reached: bool = False, lap: int = 0,
+                 shaper=None):
         lc = scenario.leader
+        self.shaper = shaper  # leader.shaper.FormationShaper: the formation's shape, or None
         self.plan = plan
         self.patrol = patrol_of(scenario, plan)
         if self.patrol is not None:  # a patrol's gentle turns (LeaderConfig)
@@ -135,12 +137,14 @@ class VirtualLeader:
         self.goal_reached = bool(goal_reached)
 
     @classmethod
-    def resume(cls, scenario: Scenario, plan: WorldPlan, last: VLState) -> VirtualLeader:
+    def resume(cls, scenario: Scenario, plan: WorldPlan, last: VLState,
+               shaper=None) -> VirtualLeader:
         """A leader that carries on from another's last published state (a hot standby taking
-        over): at tick ``last.tick + 1`` it holds the pose ``last``'s twist led to."""
+        over): at tick ``last.tick + 1`` it holds the pose ``last``'s twist led to (``shaper``:
+        made from ``last``'s shape)."""
         pose = integrate_unicycle(last.pose[None, :], last.twist[None, :], scenario.dt_s)[0]
         return cls(scenario, plan, pose, progress=last.progress, goal_reached=last.goal_reached,
-                   lap=last.lap)
+                   lap=last.lap, shaper=shaper)
 
     def _follow(self, path: np.ndarray, progress: float) -> PurePursuit:
         lc = self._lc
@@ -162,8 +166,10 @@ class VirtualLeader:
         else:
             v, w, _ = self._pursuit.step(self.pose)
         progress = 1.0 if self.goal_reached else float(self._pursuit.progress(self.pose))
+        scale, column = (1.0, 0.0) if self.shaper is None else self.shaper.step(self.pose)
         state = VLState(tick=tick, stamp_s=tick * self._dt_s, pose=self.pose.copy(),
                         twist=np.array([v, w]), goal_reached=self.goal_reached,
-                        progress=min(max(progress, 0.0), 1.0), lap=self.lap, due_s=due_s)
+                        progress=min(max(progress, 0.0), 1.0), lap=self.lap, due_s=due_s,
+                        lateral_scale=scale, column=column)
         self.pose = integrate_unicycle(self.pose[None, :], np.array([[v, w]]), self._dt_s)[0]
         return state

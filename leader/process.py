@@ -23,6 +23,7 @@ import time
 from dfcoa_net.config import Mode, NetworkConfig, Scenario
 from dfcoa_net.fleet import Setup, fleet_setup
 from dfcoa_net.leader.core import VirtualLeader
+from dfcoa_net.leader.shaper import shaper_for
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys, messages
 from dfcoa_net.net.gate import Horizon
@@ -54,7 +55,8 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
 
         sh.subscribe("clock", keys.clock(sh.fleet), on_clock)
         sh.leave_with_world()
-        vl, next_tick = VirtualLeader(scenario, setup.plan), 0
+        vl, next_tick = VirtualLeader(scenario, setup.plan,
+                                      shaper=shaper_for(scenario, grid, setup.plan)), 0
         if standby:
             taken = _stand_by(sh, setup, ticks)
             if taken is None:
@@ -147,9 +149,11 @@ def _stand_by(sh: ProcessShell, setup: Setup, ticks: queue.Queue):
         last = primary.last
     sc = setup.scenario
     if last is None:
-        vl, next_tick = VirtualLeader(sc, setup.plan), 0
+        vl, next_tick = VirtualLeader(sc, setup.plan,
+                                      shaper=shaper_for(sc, setup.grid, setup.plan)), 0
     else:
-        vl, next_tick = VirtualLeader.resume(sc, setup.plan, last), last.tick + 1
+        vl, next_tick = VirtualLeader.resume(sc, setup.plan, last, shaper_for(
+            sc, setup.grid, setup.plan, last)), last.tick + 1
     if newest is not None and newest.tick >= next_tick:
         ticks.put(newest)  # the main loop publishes VL(newest) at once
     k = max(next_tick - 1, 0) if newest is None else newest.tick

@@ -154,3 +154,23 @@ def _grid(n: int, s: float) -> np.ndarray:
         out[i, 0] = ((rows - 1) / 2.0 - r) * s
         out[i, 1] = ((in_row - 1) / 2.0 - c) * s
     return out
+
+
+def column_offsets(offsets: np.ndarray, spacing_m: float) -> np.ndarray:
+    """Each slot's place in a column on the VL's path: slots in order front to back (then
+    left to right), ``spacing_m`` apart, centred on the VL (the formation files in)."""
+    offs = np.asarray(offsets, dtype=float)
+    order = np.lexsort((-offs[:, 1], -offs[:, 0]))  # by x descending, then y descending
+    rank = np.empty(len(offs), dtype=int)
+    rank[order] = np.arange(len(offs))
+    return np.column_stack([((len(offs) - 1) / 2.0 - rank) * spacing_m, np.zeros(len(offs))])
+
+
+def adapted_offsets(offsets: np.ndarray, column: np.ndarray, lateral_scale, column_share):
+    """The slots of an adapting formation: scaled across by ``lateral_scale``, then blended
+    into ``column`` by ``column_share``; scalars give (N, 2), (T,) arrays give (T, N, 2)."""
+    k = np.asarray(lateral_scale, dtype=float)[..., None, None]
+    b = np.asarray(column_share, dtype=float)[..., None, None]
+    scaled = np.asarray(offsets, dtype=float) * np.stack([np.ones_like(k[..., 0]),
+                                                          k[..., 0]], axis=-1)
+    return (1.0 - b) * scaled + b * np.asarray(column, dtype=float)

@@ -8,7 +8,8 @@ pure function of recorded arrays: no I/O, no clock.
 Input shapes (T ticks, N UGVs; SI units, map frame)::
 
     t_s (T,)  poses (T, N, 3) true [x, y, theta]  twists (T, N, 2) applied [v, omega]
-    alive (T, N) bool  vl_pose (T, 3)  vl_twist (T, 2)  slots_xy (N, 2) in the VL frame
+    alive (T, N) bool  vl_pose (T, 3)  vl_twist (T, 2)  slots_xy (N, 2) in the VL frame (or
+    (T, N, 2): an adapting formation's slots of every tick)
     est_poses (T, N, 3) estimated, nan where unknown
 
 Choices the contract leaves open (documented once here):
@@ -82,8 +83,11 @@ class RunArrays:
         t = _checked("t_s", self.t_s, (None,))
         if t.size == 0 or np.any(np.diff(t) <= 0):
             raise ValueError("t_s: must be non-empty and strictly increasing")
-        slots = _checked("slots_xy", self.slots_xy, (None, 2))
-        nt, n = t.size, slots.shape[0]
+        nt = t.size
+        # (N, 2), or (T, N, 2) when the formation's shape changed along the run
+        slots = _checked("slots_xy", self.slots_xy, (None, 2) if np.ndim(self.slots_xy) == 2
+                         else (nt, None, 2))
+        n = slots.shape[-2]
         fixed = {
             "t_s": t, "slots_xy": slots,
             "poses": _checked("poses", self.poses, (nt, n, 3)),
@@ -103,7 +107,7 @@ class RunArrays:
 
     @property
     def n_agents(self) -> int:
-        return int(self.slots_xy.shape[0])
+        return int(self.slots_xy.shape[-2])
 
     @property
     def live(self) -> np.ndarray:
@@ -113,9 +117,12 @@ class RunArrays:
 
 # --------------------------------------------------------------------------- formation
 def desired_slots(vl_pose: np.ndarray, slots_xy: np.ndarray) -> np.ndarray:
-    """(T, N, 2) desired positions p_i* = p_v + R(theta_v) s_i."""
+    """(T, N, 2) desired positions p_i* = p_v + R(theta_v) s_i; ``slots_xy`` (N, 2), or
+    (T, N, 2) for a formation whose shape changed (``Recording.slots``)."""
     c, s = np.cos(vl_pose[:, 2])[:, None], np.sin(vl_pose[:, 2])[:, None]
-    sx, sy = slots_xy[None, :, 0], slots_xy[None, :, 1]
+    slots_xy = np.asarray(slots_xy, dtype=float)
+    sx, sy = (slots_xy[None, :, 0], slots_xy[None, :, 1]) if slots_xy.ndim == 2 else (
+        slots_xy[..., 0], slots_xy[..., 1])
     return np.stack([vl_pose[:, 0, None] + c * sx - s * sy,
                      vl_pose[:, 1, None] + s * sx + c * sy], axis=-1)
 

@@ -40,7 +40,7 @@ def _first(mask: np.ndarray, t_s: np.ndarray, after_s: float) -> float | None:
 
 def _rejoin_s(rec: Recording, agent: int, after_s: float, tau_m: float,
               hold_s: float) -> float | None:
-    slots = desired_slots(rec.vl_pose, rec.offsets)[:, agent]
+    slots = desired_slots(rec.vl_pose, rec.slots())[:, agent]
     d = np.hypot(*(rec.poses[:, agent, :2] - slots).T)
     ok = (d <= tau_m) & rec.alive[:, agent]
     t = rec.t_s

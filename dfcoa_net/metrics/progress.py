@@ -27,7 +27,9 @@ def stuck_spells(t_s: np.ndarray, poses: np.ndarray, alive: np.ndarray, vl_pose:
     w = max(int(round(cfg.stuck_window_s / dt)), 1)
     if n_ticks <= w:
         return []
-    slots = np.stack([slot_targets(vl_pose[k], offsets) for k in range(n_ticks)])
+    offs = np.asarray(offsets, dtype=float)  # (N, 2), or (T, N, 2) for an adapting shape
+    slots = np.stack([slot_targets(vl_pose[k], offs if offs.ndim == 2 else offs[k])
+                      for k in range(n_ticks)])
     off = np.hypot(*(poses[..., :2] - slots).transpose(2, 0, 1))
     step = np.zeros((n_ticks, n))
     step[1:] = np.hypot(*(np.diff(poses[..., :2], axis=0)).transpose(2, 0, 1))

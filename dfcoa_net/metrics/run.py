@@ -22,7 +22,7 @@ from dfcoa_net.recording import Recording
 
 def run_arrays(rec: Recording) -> RunArrays:
     return RunArrays(rec.t_s, rec.poses, rec.twists, rec.alive, rec.vl_pose, rec.vl_twist,
-                     rec.offsets, rec.est_pose)
+                     rec.slots(), rec.est_pose)
 
 
 def collisions_per_tick(rec: Recording) -> np.ndarray:
@@ -72,7 +72,7 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
     m["time_to_goal_formation_s"] = formation_time_to_goal(
         rec, scenario.leader.goal_radius_m + scenario.metrics.tau_c_m)
     m["final_centroid_goal_distance_m"] = final_err if np.isfinite(final_err) else None
-    m["stuck"] = stuck_spells(rec.t_s, rec.poses, rec.alive, rec.vl_pose, rec.offsets,
+    m["stuck"] = stuck_spells(rec.t_s, rec.poses, rec.alive, rec.vl_pose, rec.slots(),
                               scenario.metrics)
     m["goal_reached"] = bool(m["goal_reached"]) and bool(
         final_err <= scenario.leader.goal_radius_m + scenario.metrics.tau_c_m)

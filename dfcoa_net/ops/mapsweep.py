@@ -144,7 +144,7 @@ def run_map_sweep(exp: ExperimentConfig, base_dir: Path, out: Path, progress=Non
     base, _ = load_scenario(path)
     if exp.duration_s is not None:
         base = base.with_overrides(duration_s=exp.duration_s)
-    base = base.with_overrides(seed=exp.seeds[0])
+    base = base.with_overrides(seed=exp.seeds[0], **{"formation.adapt": exp.maps.adapt})
     maps = map_set(exp, base_dir)
     rows: list[dict] = []
     rng = np.random.default_rng(exp.seeds[0] + 1)

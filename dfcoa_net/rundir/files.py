@@ -68,7 +68,7 @@ def save_recording(rec: Recording, path: Path) -> None:
             "interrupted": rec.interrupted, "events": list(rec.events),
             "ticks_held": [int(k) for k in rec.ticks_held],
             "missing_ticks": [int(k) for k in rec.missing_ticks], "end": rec.end,
-            "truth_digest": rec.truth_digest}
+            "truth_digest": rec.truth_digest, "column_spacing_m": rec.column_spacing_m}
     arrays = {k: getattr(rec, k) for k in Recording.ARRAYS}
     buf = io.BytesIO()
     np.savez_compressed(buf, meta=np.array(json.dumps(meta)), **arrays)
@@ -78,7 +78,9 @@ def save_recording(rec: Recording, path: Path) -> None:
 def load_recording(path: Path) -> Recording:
     with np.load(path, allow_pickle=False) as z:
         meta = json.loads(str(z["meta"]))
-        arrays = {k: z[k] for k in Recording.ARRAYS}
+        # a recording from before the formation could adapt has no vl_shape: nominal
+        arrays = {k: z[k] for k in Recording.ARRAYS if k in z.files}
+        arrays.setdefault("vl_shape", np.tile([1.0, 0.0], (len(arrays["t_s"]), 1)))
     mode_arr = arrays.pop("mode")
     rec = Recording(meta["scenario_name"], meta["n_agents"], meta["seed"], meta["run_mode"],
                     meta["dt_s"], arrays.pop("goal"), arrays.pop("offsets"),
@@ -92,6 +94,7 @@ def load_recording(path: Path) -> Recording:
     rec.missing_ticks = list(meta.get("missing_ticks", []))
     rec.end = meta.get("end")
     rec.truth_digest = str(meta.get("truth_digest", ""))
+    rec.column_spacing_m = float(meta.get("column_spacing_m", 1.5))
     return rec
 
 
