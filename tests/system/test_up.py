@@ -241,3 +241,28 @@ def test_realtime_mode_keeps_pace_and_times_every_tick(tmp_path):
              for _topic, kind, _t, p in read_messages(tmp_path / "rt" / "run.mcap")
              if kind == "clock"]
     assert ticks == list(range(400))
+
+
+@pytest.mark.slow
+def test_lockstep_up_with_an_adapting_formation_equals_simulate(tmp_path):
+    """The shape the leader announces (scale, column) reaches every agent process and the
+    recorder exactly as in the one-process run: a door 1.3 m wide files the fleet through."""
+    from dfcoa_net.config import MapConfig, Scenario
+
+    sc = Scenario(name="door", start=(4.0, 10.0), goal=(36.0, 10.0), duration_s=200.0,
+                  formation={"adapt": True}, leader={"plan_inflation_m": 0.45},
+                  map=MapConfig(width_m=40.0, height_m=20.0, rects=[
+                      (18.0, 0.0, 22.0, 9.35), (18.0, 10.65, 22.0, 20.0)]))
+    path = tmp_path / "door.toml"
+    path.write_text(scenario_toml(sc))
+    up = run_cli("up", "--scenario", str(path), "--out", str(tmp_path / "up"), "--fleet",
+                 "door", cwd=tmp_path)
+    assert up.returncode == 0, up.stdout[-3000:] + up.stderr[-3000:]
+    sim = run_cli("simulate", str(path), "--out", str(tmp_path / "sim"), "--no-plots",
+                  cwd=tmp_path)
+    assert sim.returncode == 0, sim.stderr[-2000:]
+    a = json.loads((tmp_path / "up" / "metrics.json").read_text())
+    b = json.loads((tmp_path / "sim" / "metrics.json").read_text())
+    assert list(_differences(a, b)) == [(".mode", "lockstep", "simulate")]
+    shape = load_recording(tmp_path / "up" / "arrays.npz").vl_shape
+    assert shape[:, 1].max() == pytest.approx(1.0)  # the fleet did file into a column
