@@ -65,6 +65,9 @@ class AgentCore:
         self._seq = 0
         self._last_cmd = np.zeros(2)
         self._last_est = np.asarray(initial_pose, dtype=float).copy()
+        self._stalled_s = 0.0  # how long it has been held off its slot (recovery)
+        self._best_error_m = math.inf  # its smallest slot error while held
+        self._recover_left_s = 0.0  # the recovery manoeuvre's time left (back up, then turn)
         self._last_odom: np.ndarray | None = None
 
     def step(self, sensors: SensorFrame, vl: VLState | None) -> tuple[Command, AgentStatus]:
@@ -104,9 +107,16 @@ class AgentCore:
             w_req = 0.0
             heading = np.array([math.cos(est.pose[2]), math.sin(est.pose[2])])
             target = est.pose[:2] + heading
+        recovering = reason is None and self._recovery_due(est.pose, target, e_x, e_y)
+        if recovering:  # back up, then turn toward the slot: the safety layer still applies
+            v_req, w_req = self._recovery_command(est.pose, target)
         out = self.safety.step(est.pose, points, neighbours, unknown, v_req, w_req, target)
         v, w, steer = out.v, out.w, out.steer_rad
         mode = out.mode if reason is None else reason
+        if recovering:
+            mode = "recover"
+        elif reason is None:
+            self._note_progress(out.mode, math.hypot(e_x, e_y), abs(self._last_cmd[0]))
         self._last_cmd = np.array([v, w])
         compute_s = time.perf_counter() - t0
         cmd = Command(self.agent_id, sensors.tick, self._seq, float(v), float(w), compute_s)
@@ -115,6 +125,38 @@ class AgentCore:
                              float(e_x), float(e_y), mode, int(est.n_particles),
                              neighbours.copy(), float(steer), compute_s)
         return cmd, status
+
+    def _note_progress(self, mode: str, error_m: float, speed_mps: float) -> None:
+        """Count the time the agent is held off its slot by its safety layer without getting
+        closer to it (0.2 m better than its best so far is progress)."""
+        ctl = self._sc.controller
+        held = mode in ("avoid", "safe_stop") and error_m >= ctl.recovery_error_m
+        if not held or error_m < self._best_error_m - 0.2:
+            self._stalled_s, self._best_error_m = 0.0, error_m if held else math.inf
+            return
+        self._best_error_m = min(self._best_error_m, error_m)
+        self._stalled_s += self._sc.dt_s
+
+    def _recovery_due(self, pose, target, e_x: float, e_y: float) -> bool:
+        """Start (or carry on) the recovery once held for ``recovery_after_s``."""
+        ctl = self._sc.controller
+        if self._recover_left_s > 0:
+            self._recover_left_s -= self._sc.dt_s
+            return True
+        if ctl.recovery_after_s is not None and self._stalled_s >= ctl.recovery_after_s:
+            self._stalled_s = 0.0
+            self._recover_left_s = 2 * ctl.recovery_backup_s - self._sc.dt_s
+            return True
+        return False
+
+    def _recovery_command(self, pose, target) -> tuple[float, float]:
+        ctl = self._sc.controller
+        if self._recover_left_s >= ctl.recovery_backup_s:
+            return -ctl.recovery_speed_mps, 0.0  # back up (the safety layer checks behind)
+        bearing = math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]
+        err = math.atan2(math.sin(bearing), math.cos(bearing))
+        return 0.0, float(np.clip(2.0 * err, -ctl.max_angular_speed_radps,
+                                  ctl.max_angular_speed_radps))
 
     def _shaped_slot(self, vl: VLState) -> np.ndarray:
         """This agent's slot in the shape the leader announced (its scale across the path,

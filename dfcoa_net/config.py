@@ -249,6 +249,14 @@ class ControllerConfig(Strict):
     max_angular_speed_radps: PosFloat = 1.5
     allow_reverse: bool = False
     max_decel_mps2: PosFloat = 0.6  # braking to rest in no_leader / lost
+    # recovery (Nav2's back-up-and-spin): an agent held in avoid or safe_stop, at least
+    # recovery_error_m off its slot and moving under 0.05 m/s for recovery_after_s, backs up
+    # for recovery_backup_s at recovery_speed_mps, then turns toward its slot as long again;
+    # None: never (the paper)
+    recovery_after_s: PosFloat | None = None
+    recovery_error_m: PosFloat = 0.5
+    recovery_backup_s: PosFloat = 1.5
+    recovery_speed_mps: PosFloat = 0.15
 
 
 _VFH_PROFILES: dict[str, dict[str, Any]] = {

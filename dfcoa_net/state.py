@@ -40,7 +40,7 @@ from dfcoa_net.net.schema import (
 )
 
 # an agent's modes (docs/design.md section 6), the values of ``AgentStatus.mode``
-MODES = ("formation", "avoid", "safe_stop", "no_leader", "lost")
+MODES = ("formation", "avoid", "safe_stop", "no_leader", "lost", "recover")
 EVENT_PHASES = ("start", "end", "down", "up", "takeover", "restart")
 COLLISION_KINDS = ("map", "robot", "obstacle")
 

@@ -58,8 +58,10 @@ def map_set(exp: ExperimentConfig, base_dir: Path) -> list[tuple[str, str, MapCo
     return out
 
 
-def _scenario_on(base: Scenario, group: str, cfg: MapConfig, agents: int,
-                 rng: np.random.Generator) -> Scenario:
+def scenario_on(base: Scenario, group: str, cfg: MapConfig, agents: int,
+                rng: np.random.Generator) -> Scenario:
+    """``base`` with ``agents`` UGVs on map ``cfg``: its start and goal (and, on a map too
+    small for it, a formation shrunk to fit); no faults, no disturbances."""
     sc = base.with_overrides(**{"formation.n_agents": agents})
     sc = Scenario.model_validate({**sc.model_dump(), "map": cfg.model_dump(), "faults": [],
                                   "disturbances": []})
@@ -154,7 +156,7 @@ def run_map_sweep(exp: ExperimentConfig, base_dir: Path, out: Path, progress=Non
         for n in exp.maps.agents:
             run_dir = out / name / f"{n}a"
             try:
-                sc = _scenario_on(base, group, cfg, n, rng)
+                sc = scenario_on(base, group, cfg, n, rng)
                 grid = grid_from_config(sc.map)
                 m = simulate_to_dir(sc, grid, run_dir, plots=False, console=None, quiet=True)
                 rows.append(_row(group, name, n, run_dir, m))

@@ -31,3 +31,31 @@ def test_a_map_sweep_runs_every_map_and_tables_the_outcome(tmp_path, shared_data
     assert "| ros | 4 | 1 |" in table and "| random 5 % | 4 | 2 |" in table
     # the exit code says whether every run succeeded
     assert (res.returncode == 0) is all(r["success"] == "True" for r in rows)
+
+
+@pytest.mark.slow
+def test_a_pinned_agent_recovers_by_backing_up_and_turning(tmp_path):
+    """The second field of the bundled sweep (10 %, 8 UGVs, adapting): without recovery one
+    agent stays pinned behind an obstacle and the formation misses the goal; with it (back up,
+    turn toward the slot) the run succeeds."""
+    import numpy as np
+
+    from dfcoa_net.config import ExperimentConfig
+    from dfcoa_net.loader import load_scenario, resolve_scenario
+    from dfcoa_net.maps import grid_from_config
+    from dfcoa_net.ops.mapsweep import map_set, scenario_on
+    from dfcoa_net.rundir.outputs import simulate_to_dir
+
+    exp = ExperimentConfig(name="x", seeds=[1], maps={"random": 2, "densities": [0.05, 0.1],
+                                                      "agents": [8], "adapt": True})
+    group, _name, cfg = map_set(exp, tmp_path)[1]
+    base, _ = load_scenario(resolve_scenario("scenario1"))
+    base = base.with_overrides(seed=1, duration_s=300.0, **{"formation.adapt": True})
+    sc = scenario_on(base, group, cfg, 8, np.random.default_rng(2))
+    outcome = {}
+    for after in (None, 8.0):
+        run = sc.with_overrides(**{"controller.recovery_after_s": after})
+        m = simulate_to_dir(run, grid_from_config(run.map), tmp_path / f"r{after}", plots=False,
+                            quiet=True)
+        outcome[after] = m["goal_reached"] and m["collisions"] == 0 and not m["stuck"]
+    assert outcome == {None: False, 8.0: True}
