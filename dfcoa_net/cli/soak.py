@@ -11,15 +11,18 @@ from pydantic import ValidationError
 
 from dfcoa_net.cli.app import (
     AgentsOpt,
+    InsecureOpt,
     ModeOpt,
     SeedOpt,
     SpeedOpt,
+    ZenohConfigOpt,
     app,
     console,
     fail,
     fleet_overrides,
     load,
     log_config,
+    security_of,
 )
 from dfcoa_net.config import Mode
 from dfcoa_net.loader import format_validation_error
@@ -77,6 +80,10 @@ def soak(
     plots: Annotated[bool, typer.Option(help="Write plots/*.png.")] = True,
     force: Annotated[bool, typer.Option(
         help="Start even where this machine's memory looks too small.")] = False,
+    tls: Annotated[bool, typer.Option(
+        help="Every link over mutual TLS (certificates made for the soak).")] = False,
+    insecure: InsecureOpt = False,
+    zenoh_config: ZenohConfigOpt = None,
 ) -> None:
     """Run a soak (see ``dfcoa-net soak --help``); exits 1 when a criterion fails."""
     if ctx.invoked_subcommand is not None:
@@ -106,7 +113,8 @@ def soak(
         sc = soak_scenario(sc, wall_s, speed, chaos, extra)
         run_dir = out or default_run_dir(f"soak-{sc.name}")
         req = resolve_request(sc, grid, run_dir, mode=mode, speed=speed, standby=True,
-                              log=log_config(ctx), force=force, soak=True)
+                              log=log_config(ctx), force=force, soak=True,
+                              security=security_of(None, insecure, zenoh_config, tls))
     except ValidationError as exc:
         raise fail(format_validation_error("soak", exc)) from exc
     except (StartPoseError, PlanningError, ValueError) as exc:
