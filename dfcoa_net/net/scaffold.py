@@ -92,7 +92,12 @@ class ProcessShell:
         if self._telemetry is not None:  # the last, partial interval goes out too
             self._telemetry_stop.set()
             self._telemetry.join(2.0)
-            self._publish_telemetry(time.time())
+            # bounded: with its router gone a reliable put can block until zenoh gives up on
+            # the link (an orphaned agent outlived a SIGKILLed supervisor by 30 s in CI)
+            last = threading.Thread(target=self._publish_telemetry, args=(time.time(),),
+                                    name="telemetry-last", daemon=True)
+            last.start()
+            last.join(1.0)
         (self.log.info if self.drops.total else self.log.debug)(self.drops.summary())
         if self.fs is not None and not self.fs.close():
             self.log.warning("the zenoh session did not close within %.1f s",

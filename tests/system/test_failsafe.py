@@ -46,9 +46,11 @@ def _pids(text: str) -> dict[str, int]:
     return {m[1]: int(m[2]) for m in re.finditer(r"(\w[\w-]*) \(pid (\d+)\)", flat)}
 
 
-def _read_until(proc: subprocess.Popen, needle: str, timeout_s: float = 180) -> str:
+def _read_until(proc: subprocess.Popen, pattern: str, timeout_s: float = 180) -> str:
+    """The output up to the first line where ``pattern`` (a regex) matches, lines joined: the
+    console wraps long lines anywhere, even between a name and its pid."""
     seen, end = "", time.monotonic() + timeout_s
-    while needle not in " ".join(seen.split()) and time.monotonic() < end:
+    while not re.search(pattern, " ".join(seen.split())) and time.monotonic() < end:
         line = proc.stdout.readline()
         if not line:
             break
@@ -183,7 +185,7 @@ def test_sigkill_of_up_leaves_nothing_running(tmp_path):
     up = _popen("up", "--scenario", str(slow_scenario1(tmp_path)), "--out", str(run),
                 "--fleet", "orphans", cwd=tmp_path)
     try:
-        pids = _pids(_read_until(up, "world (pid"))
+        pids = _pids(_read_until(up, r"world \(pid \d+\)"))
         assert len(pids) == 8, pids  # router, recorder, leader, 4 agents, world
         assert wait_for(lambda: ticking(run), 180)
         up.kill()  # SIGKILL: the supervisor has no chance to stop anyone
@@ -241,7 +243,7 @@ def _run_and_kill(tmp_path, name: str, victim: str, *extra: str, **over):
                 cwd=tmp_path)
     seen = text = ""
     try:
-        seen = _read_until(up, "world (pid")
+        seen = _read_until(up, r"world \(pid \d+\)")
         pid = _pids(seen)[victim]
         assert wait_for(lambda: ticking(out), 180)
         time.sleep(4.0)
