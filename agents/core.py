@@ -107,7 +107,7 @@ class AgentCore:
             w_req = 0.0
             heading = np.array([math.cos(est.pose[2]), math.sin(est.pose[2])])
             target = est.pose[:2] + heading
-        recovering = reason is None and self._recovery_due(est.pose, target, e_x, e_y)
+        recovering = reason is None and self._recovery_due()
         if recovering:  # back up, then turn toward the slot: the safety layer still applies
             v_req, w_req = self._recovery_command(est.pose, target)
         out = self.safety.step(est.pose, points, neighbours, unknown, v_req, w_req, target)
@@ -116,7 +116,7 @@ class AgentCore:
         if recovering:
             mode = "recover"
         elif reason is None:
-            self._note_progress(out.mode, math.hypot(e_x, e_y), abs(self._last_cmd[0]))
+            self._note_progress(out.mode, math.hypot(e_x, e_y))
         self._last_cmd = np.array([v, w])
         compute_s = time.perf_counter() - t0
         cmd = Command(self.agent_id, sensors.tick, self._seq, float(v), float(w), compute_s)
@@ -126,7 +126,7 @@ class AgentCore:
                              neighbours.copy(), float(steer), compute_s)
         return cmd, status
 
-    def _note_progress(self, mode: str, error_m: float, speed_mps: float) -> None:
+    def _note_progress(self, mode: str, error_m: float) -> None:
         """Count the time the agent is held off its slot by its safety layer without getting
         closer to it (0.2 m better than its best so far is progress)."""
         ctl = self._sc.controller
@@ -137,7 +137,7 @@ class AgentCore:
         self._best_error_m = min(self._best_error_m, error_m)
         self._stalled_s += self._sc.dt_s
 
-    def _recovery_due(self, pose, target, e_x: float, e_y: float) -> bool:
+    def _recovery_due(self) -> bool:
         """Start (or carry on) the recovery once held for ``recovery_after_s``."""
         ctl = self._sc.controller
         if self._recover_left_s > 0:

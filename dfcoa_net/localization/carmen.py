@@ -1,7 +1,7 @@
 """A recorded real laser log in CARMEN format, as MCL reads it (``dfcoa-net localize``).
 
 Pure: parses lines already read (the command opens the file, gzip or not). The format
-(Radish's corrected logs; ``../shared/data/SOURCES.md`` of the project's data):
+(Radish's corrected logs, as the project's laser data holds them):
 
 - ``FLASER n r_1 .. r_n x y theta odom_x odom_y odom_theta ...``: n ranges over 180 degrees,
   the first beam at -90 degrees; x y theta is the SLAM-corrected laser pose (the reference);

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from dfcoa_net.config import MetricsConfig
-from dfcoa_net.control.formation import slot_targets
+from dfcoa_net.metrics.core import desired_slots
 
 
 def stuck_spells(t_s: np.ndarray, poses: np.ndarray, alive: np.ndarray, vl_pose: np.ndarray,
@@ -27,9 +27,7 @@ def stuck_spells(t_s: np.ndarray, poses: np.ndarray, alive: np.ndarray, vl_pose:
     w = max(int(round(cfg.stuck_window_s / dt)), 1)
     if n_ticks <= w:
         return []
-    offs = np.asarray(offsets, dtype=float)  # (N, 2), or (T, N, 2) for an adapting shape
-    slots = np.stack([slot_targets(vl_pose[k], offs if offs.ndim == 2 else offs[k])
-                      for k in range(n_ticks)])
+    slots = desired_slots(vl_pose, offsets)  # offsets (N, 2), or (T, N, 2) when adapting
     off = np.hypot(*(poses[..., :2] - slots).transpose(2, 0, 1))
     step = np.zeros((n_ticks, n))
     step[1:] = np.hypot(*(np.diff(poses[..., :2], axis=0)).transpose(2, 0, 1))

@@ -115,7 +115,7 @@ class RunRequest:
     standby: bool = False
     log: LogConfig = field(default_factory=LogConfig)
     soak: bool = False  # a soak (docs/design.md section 12): segmented, bounded recording
-    security: Security = field(default_factory=lambda: Security())
+    security: Security = field(default_factory=Security)
 
     @property
     def scenario_file(self) -> Path:

@@ -67,4 +67,4 @@ def test_off_by_default_and_the_slots_an_agent_adapts():
     assert np.allclose(adapted_offsets(offs, col, 1.0, 0.0), offs)
     assert np.allclose(adapted_offsets(offs, col, 0.5, 0.0)[:, 1], offs[:, 1] * 0.5)
     assert np.allclose(adapted_offsets(offs, col, 1.0, 1.0), col)
-    assert isinstance(FormationShaper(sc, grid, make_plan(sc, grid)).target((4.0, 10.0)), tuple)
+    assert FormationShaper(sc, grid, make_plan(sc, grid)).target((4.0, 10.0)) == (1.0, 0.0)
