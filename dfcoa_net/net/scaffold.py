@@ -32,7 +32,7 @@ from dfcoa_net.config import NetworkConfig
 from dfcoa_net.metrics.latency import LatencyBook
 from dfcoa_net.net import keys, messages
 from dfcoa_net.net.gate import DropCounter, Freshness
-from dfcoa_net.net.session import FleetSession
+from dfcoa_net.net.session import FleetSession, SessionError
 from dfcoa_net.net.validate import DecodeError
 from dfcoa_net.state import LatencyInterval, SeqCounts
 
@@ -51,8 +51,12 @@ class ProcessShell:
 
     def __init__(self, role: str, ident: str | int, net: NetworkConfig,
                  limits: messages.Limits = messages.DEFAULT_LIMITS, mode: str = "client",
-                 signals: bool = True, telemetry: bool = True):
+                 signals: bool = True, telemetry: bool = True, retry_s: float | None = None):
         self.role, self.ident = role, str(ident)
+        # how long to keep trying the first connect (default: the fleet's start-up timeout, for
+        # a role started beside a router that is still busy; 0: one attempt, for callers that
+        # loop themselves or must fail fast)
+        self._retry_s = net.startup_timeout_s if retry_s is None else float(retry_s)
         self.net, self.limits, self._mode, self._signals = net, limits, mode, signals
         self.fleet = keys.check_fleet(net.fleet)
         self.log = logging.getLogger(f"dfcoa.{role}")
@@ -76,7 +80,7 @@ class ProcessShell:
         # ``signals=False``: a caller that keeps SIGINT for itself (the supervisor's Ctrl-C)
         if self._signals:
             self.stop = stop_on_signals()
-        self.fs = FleetSession(self.net, self._mode, self.name)
+        self.fs = self._open()
         if self.net.supervisor is not None:
             self._leave_with_supervisor(self.net.supervisor)
         if not self._telemetry_on:
@@ -87,6 +91,19 @@ class ProcessShell:
                                            daemon=True)
         self._telemetry.start()
         return self
+
+    def _open(self) -> FleetSession:
+        """The first session, retried for ``retry_s`` while nobody accepts it: on a loaded
+        machine a role process can dial its router before the router answers (one role of a
+        fleet gave up on its only attempt in CI with two other fleets on the same 2 cores)."""
+        end = time.monotonic() + (self._retry_s if self._mode == "client" else 0.0)
+        while True:
+            try:
+                return FleetSession(self.net, self._mode, self.name)
+            except SessionError:
+                if time.monotonic() >= end or self.stop.is_set():
+                    raise
+                time.sleep(0.2)
 
     def __exit__(self, *exc) -> None:
         if self._telemetry is not None:  # the last, partial interval goes out too

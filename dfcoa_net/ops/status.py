@@ -22,7 +22,7 @@ def fleet_status(net: NetworkConfig, listen_s: float = 1.0) -> list[dict]:
         with lock:
             last[(role, ident)] = max(tick, last.get((role, ident), -1))
 
-    with ProcessShell("supervisor", "status", net, signals=False) as sh:
+    with ProcessShell("supervisor", "status", net, signals=False, retry_s=0) as sh:
         alive: set[tuple[str, str]] = set()
         replies = sh.fs.session.liveliness().get(keys.all_alive(sh.fleet), timeout=listen_s)
         for reply in replies:

@@ -223,8 +223,8 @@ class Supervisor:
         end = time.monotonic() + self.net.startup_timeout_s
         while self.shell is None:
             try:
-                shell = ProcessShell("supervisor", self.ident, self.net,
-                                     signals=False).__enter__()
+                shell = ProcessShell("supervisor", self.ident, self.net, signals=False,
+                                     retry_s=0).__enter__()
             except Exception:  # noqa: BLE001 - zenoh's ZError: nobody listens there yet
                 if time.monotonic() > end or (router and router.popen.poll() is not None):
                     self.echo(f"error: no router at {self.endpoint}"

@@ -105,3 +105,44 @@ def test_status_lists_live_processes_with_their_last_tick(router):
     by = {(r["role"], r["id"]): r for r in rows}
     assert set(by) == {("world", "0"), ("agent", "2")}
     assert by[("world", "0")]["last_tick"] > 0 and by[("agent", "2")]["last_tick"] > 0
+
+
+def test_a_role_started_before_its_router_connects_once_the_router_is_up():
+    """A role process's first connect is retried for the start-up timeout (a role once gave
+    up on its only attempt to a router busy on a loaded machine); one that must fail fast
+    (status, the supervisor's own loop) does so at once."""
+    import time
+
+    import pytest
+    from netutil import RouterProc, free_port
+
+    from dfcoa_net.net.scaffold import ProcessShell
+    from dfcoa_net.net.session import SessionError
+
+    port = free_port()
+    net = NetworkConfig(connect=[f"tcp/127.0.0.1:{port}"], fleet="t7", startup_timeout_s=60.0)
+    with pytest.raises(SessionError, match="nobody listens there"):
+        ProcessShell("agent", 1, net, signals=False, telemetry=False, retry_s=0).__enter__()
+    opened: list[ProcessShell] = []
+    failed: list[BaseException] = []
+
+    def dial():
+        try:
+            opened.append(ProcessShell("agent", 1, net, signals=False,
+                                       telemetry=False).__enter__())
+        except BaseException as exc:  # noqa: BLE001 - reported by the assertion below
+            failed.append(exc)
+
+    t = threading.Thread(target=dial, daemon=True)
+    t.start()
+    time.sleep(1.0)  # the role is dialling a port where nobody listens yet
+    assert not opened and not failed
+    router = RouterProc(port)
+    try:
+        t.join(60.0)
+        assert not failed and len(opened) == 1
+        assert opened[0].fs.routers(2.0)  # a session through the router that came up later
+    finally:
+        for sh in opened:
+            sh.__exit__(None, None, None)
+        router.stop()
