@@ -22,7 +22,8 @@ import numpy as np
 
 from dfcoa_net.config import Scenario
 from dfcoa_net.control import kernels as control_kernels
-from dfcoa_net.control.formation import adapted_offsets, slot_targets
+from dfcoa_net.control.detour import Detour, steer_to
+from dfcoa_net.control.formation import adapted_offsets, formation_gap, slot_targets
 from dfcoa_net.control.law import formation_law
 from dfcoa_net.control.neighbours import NeighbourDetector
 from dfcoa_net.control.squeeze import SlotSqueezer
@@ -59,9 +60,13 @@ class AgentCore:
         self.mcl = Mcl(likelihood_field if likelihood_field is not None else grid, scenario.mcl,
                        scenario.lidar, np.asarray(initial_pose, dtype=float), rng,
                        initial_cov=initial_cov)
-        self.safety = SafetyFilter(scenario.vfh, scenario.robot, scenario.controller)
+        self.safety = SafetyFilter(scenario.vfh, scenario.robot, scenario.controller,
+                                   formation_gap(scenario))
         self._detector = NeighbourDetector(grid, scenario.vfh, scenario.robot.body_radius_m)
         self._squeezer = SlotSqueezer(grid, scenario.robot.body_radius_m, scenario.formation)
+        # the detour's room: twice the safety margin, as a pure-pursuit path cuts its corners
+        self._detour = Detour(grid, scenario.robot.body_radius_m + 2 * scenario.vfh.body_margin_m,
+                              scenario.controller, scenario.leader.planner, scenario.dt_s)
         self._seq = 0
         self._last_cmd = np.zeros(2)
         self._last_est = np.asarray(initial_pose, dtype=float).copy()
@@ -107,16 +112,19 @@ class AgentCore:
             w_req = 0.0
             heading = np.array([math.cos(est.pose[2]), math.sin(est.pose[2])])
             target = est.pose[:2] + heading
-        recovering = reason is None and self._recovery_due()
-        if recovering:  # back up, then turn toward the slot: the safety layer still applies
-            v_req, w_req = self._recovery_command(est.pose, target)
-        out = self.safety.step(est.pose, points, neighbours, unknown, v_req, w_req, target)
+        recovery = self._recovery(est.pose, target) if reason is None else None
+        recovering = recovery is not None
+        if recovering:  # the safety layer still applies
+            v_req, w_req, target = recovery
+        out = self.safety.step(est.pose, points, neighbours, unknown, v_req, w_req, target,
+                               follow=self._detour.active)
         v, w, steer = out.v, out.w, out.steer_rad
         mode = out.mode if reason is None else reason
         if recovering:
             mode = "recover"
         elif reason is None:
             self._note_progress(out.mode, math.hypot(e_x, e_y))
+        v, w = self._motor_limited(v, w)
         self._last_cmd = np.array([v, w])
         compute_s = time.perf_counter() - t0
         cmd = Command(self.agent_id, sensors.tick, self._seq, float(v), float(w), compute_s)
@@ -125,6 +133,21 @@ class AgentCore:
                              float(e_x), float(e_y), mode, int(est.n_particles),
                              neighbours.copy(), float(steer), compute_s)
         return cmd, status
+
+    def _motor_limited(self, v: float, w: float) -> tuple[float, float]:
+        """The command its own motors can follow: with the robot's acceleration limits set, each
+        tick's change of v and w is at most limit x dt. The world applies the same limits, so
+        this changes no motion; it keeps the commands themselves smooth (no 0 <-> 0.6 m/s from
+        one tick to the next), and the safety layer's braking distance already allows for it."""
+        rob, dt = self._sc.robot, self._sc.dt_s
+        last_v, last_w = (float(x) for x in self._last_cmd)
+        if rob.max_accel_mps2 is not None:
+            step = rob.max_accel_mps2 * dt
+            v = min(max(v, last_v - step), last_v + step)
+        if rob.max_angular_accel_radps2 is not None:
+            step = rob.max_angular_accel_radps2 * dt
+            w = min(max(w, last_w - step), last_w + step)
+        return v, w
 
     def _note_progress(self, mode: str, error_m: float) -> None:
         """Count the time the agent is held off its slot by its safety layer without getting
@@ -137,26 +160,29 @@ class AgentCore:
         self._best_error_m = min(self._best_error_m, error_m)
         self._stalled_s += self._sc.dt_s
 
-    def _recovery_due(self) -> bool:
-        """Start (or carry on) the recovery once held for ``recovery_after_s``."""
+    def _recovery(self, pose, target) -> tuple[float, float, np.ndarray] | None:
+        """The recovery's (v, w, point steered to) this tick, or None: none due or running.
+        Due once held for ``recovery_after_s``: a detour along a path of its own (``recovery =
+        "plan"``, while one exists), else back up, then turn toward the slot."""
         ctl = self._sc.controller
+        if self._detour.active:
+            carrot = self._detour.carrot(pose, target, self._last_cmd[0])
+            if carrot is not None:
+                return (*steer_to(pose, carrot, ctl), carrot)
+            self._stalled_s, self._best_error_m = 0.0, math.inf  # over: watch afresh
+            return None
         if self._recover_left_s > 0:
             self._recover_left_s -= self._sc.dt_s
-            return True
-        if ctl.recovery_after_s is not None and self._stalled_s >= ctl.recovery_after_s:
+        elif ctl.recovery_after_s is not None and self._stalled_s >= ctl.recovery_after_s:
             self._stalled_s = 0.0
+            if self._detour.start(pose, target):
+                return self._recovery(pose, target)
             self._recover_left_s = 2 * ctl.recovery_backup_s - self._sc.dt_s
-            return True
-        return False
-
-    def _recovery_command(self, pose, target) -> tuple[float, float]:
-        ctl = self._sc.controller
+        else:
+            return None
         if self._recover_left_s >= ctl.recovery_backup_s:
-            return -ctl.recovery_speed_mps, 0.0  # back up (the safety layer checks behind)
-        bearing = math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]
-        err = math.atan2(math.sin(bearing), math.cos(bearing))
-        return 0.0, float(np.clip(2.0 * err, -ctl.max_angular_speed_radps,
-                                  ctl.max_angular_speed_radps))
+            return -ctl.recovery_speed_mps, 0.0, target  # back up (the safety layer checks)
+        return (0.0, steer_to(pose, target, ctl)[1], target)  # then turn toward the slot
 
     def _shaped_slot(self, vl: VLState) -> np.ndarray:
         """This agent's slot in the shape the leader announced (its scale across the path,

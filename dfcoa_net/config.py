@@ -257,6 +257,11 @@ class ControllerConfig(Strict):
     recovery_error_m: PosFloat = 0.5
     recovery_backup_s: PosFloat = 1.5
     recovery_speed_mps: PosFloat = 0.15
+    # "plan" (control/detour.py): first plan a way round on the agent's own map and follow it,
+    # detour_lookahead_m ahead, replanned every detour_replan_s; back up only without a path
+    recovery: Literal["backup", "plan"] = "backup"
+    detour_replan_s: PosFloat = 1.0
+    detour_lookahead_m: PosFloat = 0.5
 
 
 _VFH_PROFILES: dict[str, dict[str, Any]] = {
@@ -545,6 +550,9 @@ class Scenario(Strict):
     # a cap: the run ends settle_s after the VL reaches the goal; at most a week
     duration_s: Annotated[float, Field(gt=0, le=604_800)] = 90.0
     settle_s: Annotated[float, Field(ge=0, le=3600)] = 3.0
+    # after the VL reaches the goal, wait up to this long for the formation's centroid to
+    # reach it (goal radius + tau_c) before settle_s; 0: the paper's run, ended by the VL
+    goal_wait_s: Annotated[float, Field(ge=0, le=3600)] = 0.0
     seed: Annotated[int, Field(ge=0)] = 1
     start: tuple[Finite, Finite]
     start_heading_rad: Finite | None = None  # None: along the first leg of the plan
@@ -623,6 +631,8 @@ class MapSweepConfig(Strict):
     densities: list[Annotated[float, Field(ge=0, lt=0.6)]] = [0.05, 0.1, 0.15, 0.2]
     agents: Annotated[list[Annotated[int, Field(ge=1, le=64)]], Field(min_length=1)] = [4]
     adapt: bool = False  # the formation adapts to the space (formation.adapt) on every map
+    # scenario settings for every run, dotted: { goal_wait_s = 60.0 }
+    overrides: dict[str, Any] = {}
 
 
 class ExperimentConfig(Strict):

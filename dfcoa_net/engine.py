@@ -116,7 +116,7 @@ def run_simulation(
                        t.statuses, t.cmds, t.truth.collisions)
             if progress is not None:
                 progress((k + 1) * scenario.dt_s, scenario.duration_s)
-            if stop_rule.done_after(k, t.vl):
+            if stop_rule.done_after(k, t.vl, t.truth.poses, t.alive):
                 break
     except KeyboardInterrupt:
         # Ctrl-C ends the run, not the recording: what was simulated is kept and reported

@@ -119,22 +119,42 @@ def warm_kernels() -> float:
 
 
 class StopRule:
-    """The mission ends ``settle_s`` after the VL first reports the goal, or at the duration cap
+    """The mission ends ``settle_s`` after it reached the goal, or at the duration cap
     (``n_ticks``): the one rule the engine and the world shell both apply. ``reason`` says
-    which ("goal", "duration"; "stopped" until then, e.g. for a run cut short)."""
+    which ("goal", "duration"; "stopped" until then, e.g. for a run cut short).
+
+    The goal is reached when the VL first reports it; with ``goal_wait_s`` > 0, when the live
+    robots' centroid is within the goal radius plus tau_c as well (the formation's own goal,
+    as ``time_to_goal_formation_s`` measures it), waiting at most ``goal_wait_s`` after the VL.
+    """
 
     def __init__(self, scenario: Scenario):
         self.n_ticks = scenario.n_ticks
         self._settle_ticks = int(round(scenario.settle_s / scenario.dt_s))
+        self._wait_ticks = int(round(scenario.goal_wait_s / scenario.dt_s))
+        self._goal = np.asarray(scenario.goal, dtype=float)
+        self._radius_m = scenario.leader.goal_radius_m + scenario.metrics.tau_c_m
+        self.vl_goal_tick: int | None = None
         self.goal_tick: int | None = None
         self.reason = "stopped"
 
-    def done_after(self, k: int, vl: VLState | None) -> bool:
-        """Whether tick ``k`` (with the VL state it used) was the last one."""
-        if vl is not None and vl.goal_reached and self.goal_tick is None:
+    def done_after(self, k: int, vl: VLState | None, poses: np.ndarray | None = None,
+                   alive: np.ndarray | None = None) -> bool:
+        """Whether tick ``k`` (with the VL state it used, and the true ``poses`` of the robots
+        ``alive`` after it) was the last one."""
+        if vl is not None and vl.goal_reached and self.vl_goal_tick is None:
+            self.vl_goal_tick = k
+        if self.vl_goal_tick is not None and self.goal_tick is None and (
+                k - self.vl_goal_tick >= self._wait_ticks or self._formation_in(poses, alive)):
             self.goal_tick = k
         if self.goal_tick is not None and k - self.goal_tick >= self._settle_ticks:
             self.reason = "goal"
         elif k + 1 >= self.n_ticks:
             self.reason = "duration"
         return self.reason != "stopped"
+
+    def _formation_in(self, poses: np.ndarray | None, alive: np.ndarray | None) -> bool:
+        if poses is None or alive is None or not np.any(alive):
+            return False
+        centroid = np.asarray(poses)[np.asarray(alive, dtype=bool), :2].mean(axis=0)
+        return bool(np.hypot(*(centroid - self._goal)) <= self._radius_m)

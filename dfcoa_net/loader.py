@@ -61,21 +61,48 @@ def _read_toml(p: Path) -> dict:
         raise ConfigError(f"{p}: not valid TOML ({exc})") from exc
 
 
+def _merged(base: dict, over: dict) -> dict:
+    """``over`` on top of ``base``: tables merge key by key, anything else (lists included)
+    replaces."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _scenario_table(p: Path, seen: tuple[Path, ...] = ()) -> dict:
+    """A scenario file's table with its ``extends`` chain resolved: ``extends = "scenario1"``
+    (a bundled name, or a path relative to the file) takes that scenario and changes only what
+    this file sets. Its map path is made absolute, relative to the file that gave it."""
+    raw = _read_toml(p)
+    base_name = raw.pop("extends", None)
+    if isinstance(raw.get("map"), dict) and isinstance(raw["map"].get("path"), str):
+        raw["map"]["path"] = str((p.parent / raw["map"]["path"]).resolve())
+    if base_name is None:
+        return raw
+    if not isinstance(base_name, str):
+        raise ConfigError(f"{p}: extends: a scenario name or a path, got {base_name!r}")
+    local = p.parent / base_name
+    base = local if local.suffix == ".toml" and local.exists() else resolve_scenario(base_name)
+    if base.resolve() in seen + (p.resolve(),):
+        raise ConfigError(f"{p}: extends: {base_name} extends this file again (a cycle)")
+    table = _scenario_table(base, seen + (p.resolve(),))
+    table.pop("name", None)  # a scenario is named by its own file, not its base's
+    return _merged(table, raw)
+
+
 def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
     """Read and validate a scenario TOML; returns the model and the file's directory.
 
     Raises ``ConfigError`` naming the file, the field and the reason.
     """
     p = Path(path)
-    raw = _read_toml(p)
+    raw = _scenario_table(p)
     raw.setdefault("name", p.stem)
     try:
         sc = Scenario.model_validate(raw)
     except ValidationError as exc:
         raise ConfigError(format_validation_error(str(p), exc)) from exc
-    if sc.map.path and not Path(sc.map.path).is_absolute():
-        # resolve now, so a resolved scenario written into a run directory still finds its map
-        sc = sc.with_overrides(**{"map.path": str((p.parent / sc.map.path).resolve())})
     return sc, p.parent.resolve()
 
 

@@ -166,7 +166,7 @@ def _run(scenario: Scenario, world, box: Inbox, pubs: dict, cmd_deadline_s: floa
         misses_total += misses
         box.sh.record_ms("tick", (time.perf_counter() - began) * 1e3)
         last = k
-        if stop_rule.done_after(k, vl):
+        if stop_rule.done_after(k, vl, truth.poses, alive):
             break
     wall = time.perf_counter() - t_start
     box.sh.log.info("finished: %d ticks in %.3f s = %.2fx real time", last + 1, wall,

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from dfcoa_net.config import FormationConfig
+from dfcoa_net.config import FormationConfig, Scenario
 
 # Half-angle of the wedge arms. 45 deg keeps the two arms' first robots 2 s sin(45 deg) = 1.41 s
 # apart, so the along-arm spacing s stays the minimum pairwise distance.
@@ -47,6 +47,16 @@ def slot_offsets(cfg: FormationConfig, n: int | None = None) -> np.ndarray:
     off = off - off.mean(axis=0)
     off[np.abs(off) < 1e-12] = 0.0
     return off
+
+
+def formation_gap(scenario: Scenario) -> float:
+    """The smallest body-to-body gap between two robots on their nominal slots (inf for one
+    robot): what the safety layer's neighbour thresholds must not exceed."""
+    off = slot_offsets(scenario.formation)
+    if len(off) < 2:
+        return math.inf
+    d = np.hypot(*(off[:, None, :] - off[None, :, :]).transpose(2, 0, 1))
+    return float(d[np.triu_indices(len(off), 1)].min() - 2 * scenario.robot.body_radius_m)
 
 
 def slot_targets(vl_pose: np.ndarray, offsets: np.ndarray) -> np.ndarray:

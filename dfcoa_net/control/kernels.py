@@ -276,14 +276,21 @@ def swept_mask(rel, cos_c, sin_c, radius_m, r2_m2, reach_m, lim_m):
 def static_sweep_hits(rel_all, rel_nb, body2_m2, c, s, radius_m, r2_m2, reach_m, lim_m):
     """``swept_mask`` for the one direction (c, s), over the points not within
     sqrt(body2_m2) of any detected neighbour centre (the static part of the scan)."""
-    skip = np.zeros(rel_all.shape[0], dtype=np.bool_)
-    for i in range(rel_all.shape[0]):
+    return _sweep_hits(_reachable(rel_all, lim_m, _on_bodies(rel_all, rel_nb, body2_m2)), c, s,
+                       radius_m, r2_m2, reach_m)
+
+
+@njit(cache=True)
+def _on_bodies(rel, rel_nb, body2_m2):
+    """Per point: within sqrt(body2_m2) of a detected neighbour centre."""
+    on = np.zeros(rel.shape[0], dtype=np.bool_)
+    for i in range(rel.shape[0]):
         for j in range(rel_nb.shape[0]):
-            dx, dy = rel_all[i, 0] - rel_nb[j, 0], rel_all[i, 1] - rel_nb[j, 1]
+            dx, dy = rel[i, 0] - rel_nb[j, 0], rel[i, 1] - rel_nb[j, 1]
             if dx * dx + dy * dy < body2_m2:
-                skip[i] = True
+                on[i] = True
                 break
-    return _sweep_hits(_reachable(rel_all, lim_m, skip), c, s, radius_m, r2_m2, reach_m)
+    return on
 
 
 @njit(cache=True)
@@ -312,6 +319,12 @@ def corridor_clearance(rel, c, s, half_width_m, r2_m2):
         if x > 0.0 and abs(y) < half_width_m:
             best = min(best, x - math.sqrt(max(r2_m2 - y * y, 0.0)))
     return best
+
+
+@njit(cache=True)
+def off_bodies(rel, rel_nb, body2_m2):
+    """The points not within sqrt(body2_m2) of any detected neighbour centre."""
+    return rel[~_on_bodies(rel, rel_nb, body2_m2)].copy()
 
 
 @njit(cache=True)
@@ -398,6 +411,7 @@ def warmup() -> None:
     select_direction(h, np.ones(4, dtype=np.bool_), zeros, 0.0, 0.0, 1.0, 5.0, 2.0)
     corridor_clearance(rel, 1.0, 0.0, 0.35, 0.0625)
     neighbour_gap(rel, 1.0, 0.0, 0.6, 0.5)
+    off_bodies(rel, rel, 0.25)
     near_points(rel, 2.0)
     squeeze_index(np.zeros((2, 3)), 1.0, 1.0, np.ones(2), dist, 0.0, 0.0, 1.0, 0.5, 0.5)
     reframe(rel, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0)

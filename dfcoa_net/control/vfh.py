@@ -211,13 +211,18 @@ class SafetyFilter:
       into the obstacle within the VFH window - and the command drives forward again (one that
       only turns in place keeps the manoeuvre going), or at once when the command stands still.
 
+    ``formation_gap_m`` (the formation's smallest body-to-body gap on its slots): under
+    ``avoid_distance_m`` the formation is tight, and its neighbours are kept apart by their own
+    thresholds from that gap instead of engaging ``avoid`` (docs/design.md section 6, "Tight
+    formations").
+
     The corridor is measured from the centre line, as ``VfhConfig`` describes it, not widened by
     the body radius: with 0.35 + 0.25 m a wall running parallel 0.55 m away (where slot squeezing
     keeps agents) would hold every agent beside it in ``avoid``.
     """
 
     def __init__(self, vfh_cfg: VfhConfig, robot_cfg: RobotConfig,
-                 controller_cfg: ControllerConfig):
+                 controller_cfg: ControllerConfig, formation_gap_m: float = math.inf):
         margin_m = vfh_cfg.body_margin_m
         heading_gain_per_s = vfh_cfg.heading_gain_per_s
         self.cfg = vfh_cfg
@@ -230,6 +235,15 @@ class SafetyFilter:
         self._near_m = (max(vfh_cfg.clear_distance_m, vfh_cfg.avoid_distance_m) + 2 * self.r_m
                         + self.half_width_m)
         self.vfh = VfhStar(vfh_cfg, robot_cfg.body_radius_m, margin_m)
+        # a formation tighter than the avoidance distance (body to body, at the slots): its
+        # neighbours are kept apart by their own rule, with thresholds from that gap, and the
+        # clearances see only the static scan; otherwise every robot behind a neighbour would
+        # avoid it for good (measured at 0.8 m spacing: two of four robots in avoid all run).
+        # Never under 0.1 m (1.7 ticks at 0.6 m/s): a formation whose slots overlap the bodies
+        # (a map sweep's shrunk one) must still keep its robots apart
+        self.tight = formation_gap_m < vfh_cfg.avoid_distance_m
+        self.nb_stop_m = min(vfh_cfg.stop_distance_m, max(0.5 * formation_gap_m, 0.1))
+        self.nb_slow_m = min(vfh_cfg.avoid_distance_m, max(formation_gap_m, self.nb_stop_m + 0.1))
         self.avoiding = False
         self.last: VfhResult | None = None
 
@@ -249,12 +263,18 @@ class SafetyFilter:
             radius_m**2, c.avoid_distance_m, c.avoid_distance_m + radius_m)
 
     def step(self, pose_est, points_map, neighbours, unknown_points, v_cmd: float, w_cmd: float,
-             target_xy) -> FilterOutput:
+             target_xy, follow: bool = False) -> FilterOutput:
         """One tick. ``points_map``: every valid scan endpoint (map frame), the histogram's input;
         ``neighbours``: robot centres (repulsion, slow-down); ``unknown_points``: unmapped
         obstacle points. These are normally among the endpoints already, so they feed only the
         OR/min checks (mask, clearances) and are never counted twice in the histogram. Empty
-        arrays or None are fine. ``target_xy`` is the own slot target (theta_goal)."""
+        arrays or None are fine. ``target_xy`` is the own slot target (theta_goal).
+
+        ``follow``: the command follows a path planned round the mapped obstacles (the planning
+        recovery, ``control/detour.py``), so the layer does not steer it and holds only the hard
+        rules (stop distance, neighbour gap, braking distance). Measured: VFH* steering such a
+        detour in a 20 % field turned the agent away from its path's gap, which the dense
+        histogram blocked, for 40 s."""
         c, r = self.cfg, self.r_m
         x, y, th = (float(v) for v in pose_est)
         v_cmd, w_cmd = float(v_cmd), float(w_cmd)
@@ -268,6 +288,8 @@ class SafetyFilter:
         self.last = res
 
         near, d_min = kernels.near_points(rel_all, self._near_m)
+        if self.tight and len(rel_nb):
+            near = kernels.off_bodies(near, rel_nb, (r + c.unexplained_m) ** 2)
         hw, r2 = self.half_width_m, r**2
         d_tp = self.ctl.tracking_offset_m
         theta_form = wrap_angle(th + math.atan2(d_tp * w_cmd, v_cmd))
@@ -280,7 +302,9 @@ class SafetyFilter:
         # within avoid_distance_m (the swept mask), not merely a dense sector: a wall running
         # 0.55 m beside a squeezed robot is dense in every sector leaning toward it.
         form_blocked = self._static_blocked(rel_all, rel_nb, theta_form)
-        if not self.avoiding:
+        if follow:
+            self.avoiding = False
+        elif not self.avoiding:
             # only a command that drives forward can run into something
             self.avoiding = v_cmd > 1e-3 and (form_blocked or c_clear < c.avoid_distance_m)
         elif p_speed < 1e-3:
@@ -318,14 +342,16 @@ class SafetyFilter:
                 c_tr, s_tr = math.cos(travel), math.sin(travel)
                 s_travel = kernels.corridor_clearance(near, c_tr, s_tr, r, r2)
             gap = kernels.neighbour_gap(rel_nb, c_tr, s_tr, hw + r, 2.0 * r)
-            v *= _ramp(gap, c.stop_distance_m, c.avoid_distance_m)
+            v *= _ramp(gap, *((self.nb_stop_m, self.nb_slow_m) if self.tight else
+                              (c.stop_distance_m, c.avoid_distance_m)))
             if self.accel_mps2 is not None:
                 # a robot that brakes at a finite rate must be able to stop short of the stop
                 # distance: |v| <= sqrt(2 a (clearance - stop)); measured, without it a "safe
                 # stop" rolled on into a walker under a 1 m/s^2 limit
-                room = max(min(s_travel, gap) - c.stop_distance_m, 0.0)
+                nb_stop = self.nb_stop_m if self.tight else c.stop_distance_m
+                room = max(min(s_travel - c.stop_distance_m, gap - nb_stop), 0.0)
                 v = math.copysign(min(abs(v), math.sqrt(2.0 * self.accel_mps2 * room)), v)
-            if s_travel < c.stop_distance_m:
+            if s_travel < c.stop_distance_m or (self.tight and gap < self.nb_stop_m):
                 v = 0.0
             if v == 0.0:
                 mode = "safe_stop"

@@ -47,6 +47,19 @@ def formation_time_to_goal(rec: Recording, radius_m: float) -> float | None:
     return float(rec.t_s[first])
 
 
+def command_steps(rec: Recording) -> tuple[float | None, float | None]:
+    """The largest change of any robot's commanded v (m/s) and omega (rad/s) from one tick to
+    the next while it was alive in both: how smooth the commands are (a chattering agent jumps
+    0 <-> 0.6 m/s); None for a run under two ticks."""
+    cmd, alive = np.asarray(rec.cmd, dtype=float), np.asarray(rec.alive, dtype=bool)
+    if len(cmd) < 2:
+        return None, None
+    both = alive[1:] & alive[:-1]
+    step = np.abs(np.diff(cmd, axis=0))  # (T - 1, N, 2)
+    step[~both | ~np.isfinite(step).all(axis=-1)] = 0.0
+    return float(step[..., 0].max()), float(step[..., 1].max())
+
+
 def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
                 window: tuple[float, float] | None = None,
                 series: dict | None = None, invalid_messages: int = 0) -> tuple[dict, dict]:
@@ -72,6 +85,7 @@ def run_metrics(rec: Recording, grid: OccupancyGrid, scenario: Scenario,
     m["time_to_goal_formation_s"] = formation_time_to_goal(
         rec, scenario.leader.goal_radius_m + scenario.metrics.tau_c_m)
     m["final_centroid_goal_distance_m"] = final_err if np.isfinite(final_err) else None
+    m["command_step_max_mps"], m["command_step_max_radps"] = command_steps(rec)
     m["stuck"] = stuck_spells(rec.t_s, rec.poses, rec.alive, rec.vl_pose, rec.slots(),
                               scenario.metrics)
     m["goal_reached"] = bool(m["goal_reached"]) and bool(

@@ -21,12 +21,13 @@ import io
 from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
 
 from dfcoa_net.config import ExperimentConfig, MapConfig, Scenario
-from dfcoa_net.control.formation import slot_offsets
+from dfcoa_net.control.formation import formation_gap, slot_offsets
 from dfcoa_net.fleet import StartPoseError
 from dfcoa_net.leader.core import PlanningError
-from dfcoa_net.loader import load_scenario, resolve_scenario
+from dfcoa_net.loader import format_validation_error, load_scenario, resolve_scenario
 from dfcoa_net.mapgen import field_start_goal, random_field, start_and_goal
 from dfcoa_net.maps import MapError, grid_from_config
 from dfcoa_net.rundir.files import write_atomic
@@ -34,6 +35,11 @@ from dfcoa_net.rundir.files import write_atomic
 COLUMNS = ("group", "map", "agents", "success", "reason", "goal_reached", "collisions",
            "stuck", "stability_pct", "fce_rms_m", "time_to_goal_formation_s",
            "time_to_goal_vl_s", "run_dir")
+
+
+# the least room between two robots' bodies on their slots that a shrunk formation may
+# leave (the safety layer's own floor for tight formations, control/vfh.py)
+MIN_GAP_M = 0.1
 
 
 def map_set(exp: ExperimentConfig, base_dir: Path) -> list[tuple[str, str, MapConfig]]:
@@ -81,6 +87,10 @@ def scenario_on(base: Scenario, group: str, cfg: MapConfig, agents: int,
                                       "formation.length_m": fc.length_m * f,
                                       "formation.spacing_m": fc.spacing_m * f})
             need = _radius_m(sc) + r
+            if formation_gap(sc) < MIN_GAP_M:  # the slots would overlap the bodies
+                raise ValueError(f"no room for a formation of {agents} robots (the roomiest "
+                                 f"place is {most:.2f} m from any wall, and the formation "
+                                 f"shrunk to fit leaves under {MIN_GAP_M} m between two)")
         start, goal = start_and_goal(grid, min(need + grid.resolution_m, most - 0.05), rng)
     return Scenario.model_validate({**sc.model_dump(), "start": start, "goal": goal,
                                     "start_heading_rad": None})
@@ -146,7 +156,11 @@ def run_map_sweep(exp: ExperimentConfig, base_dir: Path, out: Path, progress=Non
     base, _ = load_scenario(path)
     if exp.duration_s is not None:
         base = base.with_overrides(duration_s=exp.duration_s)
-    base = base.with_overrides(seed=exp.seeds[0], **{"formation.adapt": exp.maps.adapt})
+    try:
+        base = base.with_overrides(seed=exp.seeds[0], **{"formation.adapt": exp.maps.adapt,
+                                                         **exp.maps.overrides})
+    except ValidationError as exc:
+        raise ValueError(format_validation_error("[maps] overrides", exc)) from None
     maps = map_set(exp, base_dir)
     rows: list[dict] = []
     rng = np.random.default_rng(exp.seeds[0] + 1)

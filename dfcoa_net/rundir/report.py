@@ -31,6 +31,8 @@ TABLE5_ROWS: tuple[tuple[str, str, str, float | None, float | None], ...] = (
     ("time_to_goal_s", "Time to goal", "s", 90.0, 89.2),
     ("time_to_goal_formation_s", "Time to goal (formation centroid)", "s", None, None),
     ("path_length_m", "VL path length", "m", None, None),
+    ("command_step_max_mps", "Largest command step (v, one tick)", "m/s", None, None),
+    ("command_step_max_radps", "Largest command step (omega, one tick)", "rad/s", None, None),
 )
 
 

@@ -59,3 +59,33 @@ def test_a_pinned_agent_recovers_by_backing_up_and_turning(tmp_path):
                             quiet=True)
         outcome[after] = m["goal_reached"] and m["collisions"] == 0 and not m["stuck"]
     assert outcome == {None: False, 8.0: True}
+
+
+@pytest.mark.slow
+def test_a_pinned_agent_plans_its_way_round_where_backing_up_does_not(tmp_path):
+    """Field 11 of the bundled sweep (20 %, 4 UGVs, adapting, waiting for the formation at the
+    goal): one agent is left in a pocket behind obstacles, 7 m from its slot. Backing up and
+    turning after 5 s does not free it; the recovery that plans a way round on its own map
+    does, and the formation reaches the goal."""
+    import numpy as np
+
+    from dfcoa_net.config import ExperimentConfig
+    from dfcoa_net.loader import load_scenario, resolve_scenario
+    from dfcoa_net.maps import grid_from_config
+    from dfcoa_net.ops.mapsweep import map_set, scenario_on
+    from dfcoa_net.rundir.outputs import simulate_to_dir
+
+    exp = ExperimentConfig(name="x", seeds=[1], maps={"random": 12, "agents": [4]})
+    group, name, cfg = map_set(exp, tmp_path)[11]
+    assert name == "random-011-20pct"
+    base, _ = load_scenario(resolve_scenario("scenario1"))
+    base = base.with_overrides(seed=1, duration_s=300.0, goal_wait_s=60.0,
+                               **{"formation.adapt": True, "controller.recovery_after_s": 5.0})
+    sc = scenario_on(base, group, cfg, 4, np.random.default_rng(2))
+    outcome = {}
+    for recovery in ("backup", "plan"):
+        run = sc.with_overrides(**{"controller.recovery": recovery})
+        m = simulate_to_dir(run, grid_from_config(run.map), tmp_path / recovery, plots=False,
+                            quiet=True)
+        outcome[recovery] = m["goal_reached"] and m["collisions"] == 0 and not m["stuck"]
+    assert outcome == {"backup": False, "plan": True}

@@ -250,6 +250,7 @@ def test_lockstep_up_with_an_adapting_formation_equals_simulate(tmp_path):
     from dfcoa_net.config import MapConfig, Scenario
 
     sc = Scenario(name="door", start=(4.0, 10.0), goal=(36.0, 10.0), duration_s=200.0,
+                  goal_wait_s=60.0,
                   formation={"adapt": True}, leader={"plan_inflation_m": 0.45},
                   map=MapConfig(width_m=40.0, height_m=20.0, rects=[
                       (18.0, 0.0, 22.0, 9.35), (18.0, 10.65, 22.0, 20.0)]))

@@ -115,3 +115,39 @@ def test_unknown_vfh_profile_is_one_clear_error(tmp_path):
         load_scenario(p)
     lines = str(ei.value).splitlines()
     assert len(lines) == 1 and "vfh.profile" in lines[0] and "'paper' or 'tuned'" in lines[0]
+
+
+def test_a_scenario_extends_another_and_changes_only_what_it_sets(tmp_path, configs_dir):
+    from dfcoa_net.loader import _read_toml
+
+    s1, _ = load_scenario(configs_dir / "scenario1.toml")
+    (tmp_path / "base.toml").write_text(
+        'extends = "scenario1"\nduration_s = 50.0\n[formation]\nn_agents = 6\n')
+    (tmp_path / "top.toml").write_text(
+        'extends = "base.toml"\n[formation]\nspacing_m = 1.2\n[[obstacles]]\nradius_m = 0.3\n'
+        'waypoints = [[14.0, 2.0], [14.0, 9.0]]\nspeed_mps = 0.4\n')
+    top, _ = load_scenario(tmp_path / "top.toml")
+    assert top.name == "top" and top.duration_s == 50.0 and len(top.obstacles) == 1
+    assert (top.formation.n_agents, top.formation.spacing_m) == (6, 1.2)
+    assert top.formation.width_m == s1.formation.width_m and top.map == s1.map
+    # the bundled realistic scenarios are scenario 1 and 2 with the knobs of one robot class
+    indoor, _ = load_scenario(resolve_scenario("scenario1-indoor"))
+    assert indoor.map == s1.map and indoor.goal == s1.goal
+    assert indoor.robot.max_accel_mps2 == 1.0 and len(indoor.obstacles) == 2
+    assert "extends" in _read_toml(resolve_scenario("scenario1-indoor"))
+
+
+def test_a_bad_extends_names_the_file_and_the_reason(tmp_path):
+    (tmp_path / "a.toml").write_text('extends = "b.toml"\n')
+    (tmp_path / "b.toml").write_text('extends = "a.toml"\n')
+    with pytest.raises(ConfigError, match=r"b.toml: extends: a.toml extends this file again"):
+        load_scenario(tmp_path / "a.toml")
+    (tmp_path / "c.toml").write_text('extends = "nothing"\n')
+    with pytest.raises(ConfigError, match="nothing: no such scenario file"):
+        load_scenario(tmp_path / "c.toml")
+    (tmp_path / "d.toml").write_text('extends = 3\n')
+    with pytest.raises(ConfigError, match=r"d.toml: extends: a scenario name or a path"):
+        load_scenario(tmp_path / "d.toml")
+    (tmp_path / "e.toml").write_text('extends = "scenario1"\n[formation]\nn_agnts = 3\n')
+    with pytest.raises(ConfigError, match=r"e.toml: formation.n_agnts: Extra inputs"):
+        load_scenario(tmp_path / "e.toml")

@@ -76,3 +76,25 @@ def test_sensorframe_angles():
     f = SensorFrame(1, 0, 0.0, -math.pi, math.pi / 2, np.zeros(4, np.float32), np.zeros(3),
                     np.zeros(2))
     np.testing.assert_allclose(f.beam_angles(), [-math.pi, -math.pi / 2, 0.0, math.pi / 2])
+
+
+def test_a_formation_tighter_than_the_avoidance_distance_keeps_formation():
+    """Scenario 1 with slots 0.8 m apart (0.3 m between bodies, under the 0.9 m that engages
+    avoidance): before the safety layer took its neighbour thresholds from the formation, the
+    two rear robots spent the whole run avoiding the two ahead, 0.23 m FCE RMS."""
+    from dfcoa_net.engine import run_simulation
+    from dfcoa_net.loader import load_scenario, resolve_scenario
+    from dfcoa_net.maps import grid_from_config
+    from dfcoa_net.metrics.run import run_metrics
+    from dfcoa_net.state import MODES
+
+    sc, _ = load_scenario(resolve_scenario("scenario1"))
+    sc = sc.with_overrides(**{"formation.width_m": 0.8, "formation.length_m": 0.8})
+    grid = grid_from_config(sc.map)
+    rec = run_simulation(sc, grid)
+    m, _ = run_metrics(rec, grid, sc)
+    modes = np.asarray(rec.mode)
+    avoiding = (modes != MODES.index("formation")).mean(axis=0)
+    assert m["goal_reached"] and m["collisions"] == 0 and not m["stuck"]
+    assert avoiding.max() < 0.05, avoiding  # each robot out of formation mode under 5 % of ticks
+    assert m["fce_rms_m"] < 0.1

@@ -90,3 +90,15 @@ def test_slot_targets_rigid_transform(x, y, th):
 def test_rejects_empty():
     with pytest.raises(ValueError):
         slot_offsets(FormationConfig(), 0)
+
+
+def test_formation_gap_is_the_smallest_space_between_two_bodies_on_their_slots():
+    from dfcoa_net.config import Scenario
+    from dfcoa_net.control.formation import formation_gap
+
+    sc = Scenario(name="t", start=(0.0, 0.0), goal=(1.0, 0.0))
+    r = sc.robot.body_radius_m
+    assert formation_gap(sc) == pytest.approx(_min_pair(slot_offsets(sc.formation)) - 2 * r)
+    tight = sc.with_overrides(**{"formation.width_m": 0.8, "formation.length_m": 0.8})
+    assert formation_gap(tight) == pytest.approx(0.8 - 2 * r)
+    assert formation_gap(sc.with_overrides(**{"formation.n_agents": 1})) == math.inf

@@ -318,3 +318,26 @@ def test_never_forward_into_close_obstacle(seed, v_cmd, w_cmd, profile):
         assert 0.0 <= out.v <= CTL.max_speed_mps + 1e-12
         assert abs(out.w) <= CTL.max_angular_speed_radps + 1e-12
         assert out.mode in ("formation", "avoid", "safe_stop")
+
+
+def test_a_tight_formation_keeps_its_neighbour_at_the_formations_own_gap():
+    """Slots 0.8 m apart leave 0.3 m between two bodies, under the 0.9 m that engages
+    avoidance: a neighbour where the formation puts it (scan points on its body, centre 0.8 m
+    ahead) neither stops nor diverts the robot behind; one closer than half the gap does stop
+    it, and a wall at the same place still engages avoidance as before."""
+    target = np.array([5.0, 0.0])
+    ahead = np.array([[0.8, 0.0]])
+    body = ahead + ROBOT.body_radius_m * np.array(
+        [[-math.cos(a), math.sin(a)] for a in np.linspace(-1.0, 1.0, 9)])  # its near face
+    wide = SafetyFilter(VfhConfig(profile="tuned"), ROBOT, CTL)
+    tight = SafetyFilter(VfhConfig(profile="tuned"), ROBOT, CTL, formation_gap_m=0.3)
+    assert tight.tight and not wide.tight
+    held = wide.step(np.zeros(3), body, ahead, EMPTY, 0.5, 0.0, target)
+    assert held.v == 0.0  # the paper's thresholds: 0.3 m to a neighbour is under the stop rule
+    out = tight.step(np.zeros(3), body, ahead, EMPTY, 0.5, 0.0, target)
+    assert (out.mode, out.v, out.w) == ("formation", 0.5, 0.0)
+    close = np.array([[0.6, 0.0]])  # 0.1 m between the bodies, under half the formation gap
+    out = tight.step(np.zeros(3), EMPTY, close, EMPTY, 0.5, 0.0, target)
+    assert out.v == 0.0 and out.mode == "safe_stop"
+    out = tight.step(np.zeros(3), body, EMPTY, EMPTY, 0.5, 0.0, target)  # no robot: a wall
+    assert out.v < 0.5 and out.mode != "formation"
