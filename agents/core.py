@@ -2,8 +2,9 @@
 
 Per tick (docs/design.md section 6): MCL update (Algorithm 3) -> pose estimate -> neighbours
 from the scan alone -> slot target (Algorithm 2, Eq. 30; squeezed laterally where the agent's own
-map says the slot has no room) -> corrected formation law (Eq. 15-28) -> improved VFH* safety
-layer (Algorithm 1) -> saturation -> command.
+map says the slot has no room) -> corrected formation law (Eq. 15-28), or a pinned agent's
+recovery in its place -> improved VFH* safety layer (Algorithm 1) -> saturation -> the robot's
+acceleration limits, where set -> command.
 
 Inputs are only the agent's own sensors and the VL state: the decentralisation invariant.
 

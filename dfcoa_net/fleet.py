@@ -125,7 +125,8 @@ class StopRule:
 
     The goal is reached when the VL first reports it; with ``goal_wait_s`` > 0, when the live
     robots' centroid is within the goal radius plus tau_c as well (the formation's own goal,
-    as ``time_to_goal_formation_s`` measures it), waiting at most ``goal_wait_s`` after the VL.
+    as ``time_to_goal_formation_s`` measures it), waiting at most ``goal_wait_s`` after the VL;
+    a centroid that leaves that radius again while settling restarts the wait.
     """
 
     def __init__(self, scenario: Scenario):
@@ -144,9 +145,13 @@ class StopRule:
         ``alive`` after it) was the last one."""
         if vl is not None and vl.goal_reached and self.vl_goal_tick is None:
             self.vl_goal_tick = k
-        if self.vl_goal_tick is not None and self.goal_tick is None and (
-                k - self.vl_goal_tick >= self._wait_ticks or self._formation_in(poses, alive)):
-            self.goal_tick = k
+        if self.vl_goal_tick is not None:
+            waited = k - self.vl_goal_tick >= self._wait_ticks
+            if self.goal_tick is None and (waited or self._formation_in(poses, alive)):
+                self.goal_tick = k
+            elif self.goal_tick is not None and not waited and not self._formation_in(
+                    poses, alive):
+                self.goal_tick = None  # it left again while settling: wait on
         if self.goal_tick is not None and k - self.goal_tick >= self._settle_ticks:
             self.reason = "goal"
         elif k + 1 >= self.n_ticks:

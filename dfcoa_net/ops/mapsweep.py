@@ -40,6 +40,8 @@ COLUMNS = ("group", "map", "agents", "success", "reason", "goal_reached", "colli
 # the least room between two robots' bodies on their slots that a shrunk formation may
 # leave (the safety layer's own floor for tight formations, control/vfh.py)
 MIN_GAP_M = 0.1
+# the shortest mission on a real map (or half the map's reach, where that is less)
+MIN_MISSION_M = 5.0
 
 
 def map_set(exp: ExperimentConfig, base_dir: Path) -> list[tuple[str, str, MapConfig]]:
@@ -75,25 +77,43 @@ def scenario_on(base: Scenario, group: str, cfg: MapConfig, agents: int,
     if group.startswith("random"):
         start, goal = field_start_goal(cfg.width_m)
     else:
-        # room for the formation in any heading (its farthest slot plus a body); a map too
-        # small for it gets the formation shrunk to what its roomiest place holds
-        r = sc.robot.body_radius_m
-        need = _radius_m(sc) + r
-        most = float(grid.distance_m.max())
-        if most < need:
-            f = max((most - r - 0.05 - 2 * grid.resolution_m) / (need - r), 0.2)
-            fc = sc.formation
-            sc = sc.with_overrides(**{"formation.width_m": fc.width_m * f,
-                                      "formation.length_m": fc.length_m * f,
-                                      "formation.spacing_m": fc.spacing_m * f})
-            need = _radius_m(sc) + r
-            if formation_gap(sc) < MIN_GAP_M:  # the slots would overlap the bodies
-                raise ValueError(f"no room for a formation of {agents} robots (the roomiest "
-                                 f"place is {most:.2f} m from any wall, and the formation "
-                                 f"shrunk to fit leaves under {MIN_GAP_M} m between two)")
-        start, goal = start_and_goal(grid, min(need + grid.resolution_m, most - 0.05), rng)
+        sc, start, goal = _fitted(sc, grid, agents, rng)
     return Scenario.model_validate({**sc.model_dump(), "start": start, "goal": goal,
                                     "start_heading_rad": None})
+
+
+def _fitted(sc: Scenario, grid, agents: int, rng: np.random.Generator):
+    """The formation, start and goal on a real map: room for the formation in any heading (its
+    farthest slot plus a body) at both ends, and the two ends ``MIN_MISSION_M`` apart, or half
+    as far as any two points of the map one robot reaches where that is less. A map too small
+    for that gets the formation shrunk, in steps of 10 %, down to ``MIN_GAP_M`` between two
+    bodies; a formation that has no such mission at that size is no run. Measured: shrunk
+    instead to what the roomiest place holds, the two small maps of the project's data put
+    start and goal 0.45-1.1 m apart, a mission finished before it began."""
+    r, res = sc.robot.body_radius_m, grid.resolution_m
+    most = float(grid.distance_m.max())
+    # the map's reach, from its own random stream so the runs' ends stay what they were
+    a, b = start_and_goal(grid, min(r + 0.05, most - 0.05), np.random.default_rng(0))
+    want_m = min(0.5 * float(np.hypot(a[0] - b[0], a[1] - b[1])), MIN_MISSION_M)
+    fc, longest = sc.formation, 0.0
+    for k in range(40):
+        f = 0.9**k
+        scf = sc if k == 0 else sc.with_overrides(**{
+            "formation.width_m": fc.width_m * f, "formation.length_m": fc.length_m * f,
+            "formation.spacing_m": fc.spacing_m * f})
+        if formation_gap(scf) < MIN_GAP_M:  # the slots would overlap the bodies
+            break
+        need = _radius_m(scf) + r + res
+        if need > most:
+            continue
+        start, goal = start_and_goal(grid, need, rng)
+        length = float(np.hypot(start[0] - goal[0], start[1] - goal[1]))
+        if length >= want_m:
+            return scf, start, goal
+        longest = max(longest, length)
+    raise ValueError(f"no room for a formation of {agents} robots with {MIN_GAP_M} m between "
+                     f"two and a mission of {want_m:.1f} m (the roomiest place is {most:.2f} m "
+                     f"from any wall, and the longest mission found is {longest:.1f} m)")
 
 
 def _radius_m(sc: Scenario) -> float:

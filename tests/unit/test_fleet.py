@@ -40,3 +40,10 @@ def test_with_goal_wait_the_run_waits_for_the_formations_centroid():
     poses = np.array([[10.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
     ends = [rule.done_after(k, _vl(True), poses, np.array([True, False])) for k in range(31)]
     assert ends.index(True) == 30 and rule.reason == "goal"
+
+
+def test_a_formation_that_drifts_out_while_settling_is_waited_for_again():
+    """In at tick 10, out again at 20 (inside the settle time), back for good at 50: the run
+    ends settle_s after 50, not after 10."""
+    inside = lambda k: 10.0 if 10 <= k < 20 or k >= 50 else 8.0  # noqa: E731
+    assert _end(StopRule(_sc(goal_wait_s=60.0)), inside) == (80, "goal")
