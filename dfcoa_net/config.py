@@ -13,11 +13,22 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+def check_endpoint(e: str) -> str:
+    """A Zenoh locator, PROTOCOL/ADDRESS; ValueError with the reason otherwise."""
+    proto, _, addr = e.partition("/")
+    if not (proto.isalnum() or "-" in proto) or not addr or " " in e:
+        raise ValueError(f"{e!r} is not PROTOCOL/ADDRESS (e.g. tcp/127.0.0.1:7447)")
+    return e
+
+
+Endpoint = Annotated[str, AfterValidator(check_endpoint)]  # a Zenoh locator
 Prob = Annotated[float, Field(ge=0, le=1)]
 # a disturbance of more than this is no disturbance of a ground robot any more
 Speed = Annotated[float, Field(ge=-10, le=10)]  # m/s
@@ -383,7 +394,7 @@ class FaultConfig(Strict):
     kind: Literal["kill", "freeze", "restart", "delay", "partition", "reset", "disturb"]
     target: Annotated[str, Field(pattern=r"^(agent[0-9]+|leader)$")]
     at_s: NonNegFloat
-    duration_s: NonNegFloat | None = None
+    duration_s: PosFloat | None = None
     until_s: NonNegFloat | None = None
     delay_ms: Annotated[float, Field(ge=0, le=60_000)] = 0.0
     jitter_ms: Annotated[float, Field(ge=0, le=60_000)] = 0.0
@@ -496,8 +507,8 @@ class NetworkConfig(Strict):
     noticed within about two leases."""
 
     fleet: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")] = "default"
-    connect: list[str] = []  # endpoints, e.g. "tcp/127.0.0.1:7447"
-    listen: list[str] = []  # router only
+    connect: list[Endpoint] = []  # endpoints, e.g. "tcp/127.0.0.1:7447"
+    listen: list[Endpoint] = []  # router only
     lease_s: Annotated[float, Field(ge=0.2, le=60)] = 1.0
     # lockstep's links get a longer lease: two busy loops on a 2-core machine starved a
     # process's Zenoh threads past 1 s in about 1 run of 4 (a token lost and back at once, a

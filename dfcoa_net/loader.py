@@ -34,14 +34,16 @@ def resolve_scenario(name_or_path: str | Path) -> Path:
                       f"(bundled: {', '.join(found) or 'none'})")
 
 
-def format_validation_error(source: str, err: ValidationError, top: str = "(top level)") -> str:
-    """One line per problem: ``SOURCE: FIELD: REASON`` (``top`` names a whole-model error);
-    pydantic's "Value error, " prefix is dropped: the reason is the message itself."""
+def format_validation_error(source: str, err: ValidationError,
+                            top: str | None = "(top level)") -> str:
+    """One line per problem: ``SOURCE: FIELD: REASON`` (``top`` names a whole-model error;
+    None: ``SOURCE: REASON``, for a reason that names its fields itself); pydantic's "Value
+    error, " prefix is dropped: the reason is the message itself."""
     lines = []
     for e in err.errors():
         loc = ".".join(str(x) for x in e["loc"]) or top
         msg = str(e["msg"]).removeprefix("Value error, ")
-        lines.append(f"{source}: {loc}: {msg}")
+        lines.append(f"{source}: {loc}: {msg}" if loc else f"{source}: {msg}")
     return "\n".join(lines)
 
 

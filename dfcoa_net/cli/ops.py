@@ -82,7 +82,7 @@ def up(
     except FaultSpecError as exc:
         raise fail(str(exc)) from exc
     except ValidationError as exc:
-        raise fail(format_validation_error("--fault", exc)) from exc
+        raise fail(format_validation_error("--fault", exc, top=None)) from exc
     run_dir = out or default_run_dir(sc.name)
     try:
         req = resolve_request(sc, grid, run_dir, mode=mode, speed=speed, fleet=fleet,
@@ -95,7 +95,8 @@ def up(
     metrics_file = run_dir / "metrics.json"
     if metrics_file.exists():
         console.print(console_table(json.loads(metrics_file.read_text())))
-    console.print(f"run directory: {run_dir}", highlight=False)
+    if run_dir.exists():
+        console.print(f"run directory: {run_dir}", highlight=False)
     raise typer.Exit(res.rc)
 
 
@@ -118,6 +119,9 @@ def experiment(
     path = Path(file)
     if not path.exists() and file in bundled_experiments():
         path = bundled_experiments()[file]
+    elif not path.exists():
+        raise fail(f"{file}: no such experiment file, and not a bundled experiment (bundled: "
+                   f"{', '.join(bundled_experiments())})")
     try:
         exp = load_experiment(path)
     except ConfigError as exc:

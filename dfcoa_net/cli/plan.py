@@ -14,11 +14,18 @@ from dfcoa_net.loader import load_scenario, resolve_scenario
 from dfcoa_net.maps import grid_from_config, load_movingai_blocked, load_ros_map
 from dfcoa_net.planning import plan, plan_world
 
+IMAGE_SUFFIXES = (".pgm", ".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".gif")
+
 
 def plan_command(map_arg: str, start: tuple[float, float], goal: tuple[float, float],
                  method: str, inflation_m: float | None = None) -> dict:
     """``inflation_m``: for ROS maps (default 0, the raw map); scenarios use their leader's."""
     p = Path(map_arg)
+    if p.suffix.lower() in IMAGE_SUFFIXES:
+        yamls = [y for y in sorted(p.parent.glob("*.y*ml")) if p.name in y.read_text()]
+        raise ValueError(f"{p}: a map image, which has no resolution or origin of its own; give "
+                         + (f"its map_server YAML ({yamls[0]})" if yamls else
+                            "its map_server YAML") + ", a scenario TOML or a MovingAI .map")
     if p.suffix == ".map":
         blocked = load_movingai_blocked(p)
         res = plan(blocked, (int(start[0]), int(start[1])), (int(goal[0]), int(goal[1])),

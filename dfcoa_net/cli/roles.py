@@ -29,7 +29,7 @@ from dfcoa_net.cli.app import (
     load,
     log_config,
 )
-from dfcoa_net.config import Mode, NetworkConfig
+from dfcoa_net.config import Mode, NetworkConfig, check_endpoint
 from dfcoa_net.loader import format_validation_error
 from dfcoa_net.logs import setup_logging
 
@@ -184,6 +184,11 @@ def router(
     from dfcoa_net.router.process import run_router
 
     setup_logging(log_config(ctx), "router", 0)
+    for opt, e in [*(("--listen", e) for e in listen), *(("--connect", e) for e in connect or [])]:
+        try:
+            check_endpoint(e)
+        except ValueError as exc:
+            raise fail(f"{opt}: {exc}") from exc
     wide = [e for e in listen if not _loopback(e)]
     if wide and secrets is None:
         raise fail(f"--listen {wide[0]}: a router reachable beyond this host must check "

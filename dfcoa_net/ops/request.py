@@ -16,11 +16,11 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dfcoa_net.config import LogConfig, Mode, Scenario
+from dfcoa_net.config import LogConfig, Mode, Scenario, check_endpoint
 from dfcoa_net.fleet import fleet_setup
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys
-from dfcoa_net.ops.faults import FaultTimeline
+from dfcoa_net.ops.faults import FaultTimeline, format_fault
 from dfcoa_net.rundir.files import scenario_toml, write_atomic
 
 ROLES = ("world", "leader", "recorder")
@@ -149,6 +149,15 @@ def resolve_request(scenario: Scenario, grid: OccupancyGrid, run_dir: Path, *,
     keys.check_fleet(fleet)
     if not (math.isfinite(speed) and 0.01 <= speed <= 1000):
         raise ValueError(f"--speed {speed}: a realtime speed-up in [0.01, 1000]")
+    late = [f for f in scenario.faults if f.at_s >= scenario.duration_s]
+    if late and not soak:
+        raise ValueError(f"fault {format_fault(late[0])}: at {late[0].at_s:g} s, after the run's "
+                         f"end (duration_s = {scenario.duration_s:g} s)")
+    if connect is not None:
+        try:
+            check_endpoint(connect)
+        except ValueError as exc:
+            raise ValueError(f"--connect: {exc}") from None
     if connect is not None and FaultTimeline.link_targets(list(scenario.faults)) and (
             not connect.startswith(("tcp/", "tls/"))):
         raise ValueError(f"--connect {connect}: link faults (delay, partition, reset) need a "

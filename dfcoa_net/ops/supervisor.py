@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -31,6 +32,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 from dfcoa_net.config import Mode, NetworkConfig
 from dfcoa_net.fleet import warm_kernels
@@ -221,11 +223,16 @@ class Supervisor:
         """Start the router (unless given one) and join the fleet once it accepts us."""
         router = None if self.req.connect else self.start("router")
         end = time.monotonic() + self.net.startup_timeout_s
+        told = False
         while self.shell is None:
             try:
                 shell = ProcessShell("supervisor", self.ident, self.net, signals=False,
                                      retry_s=0).__enter__()
             except Exception:  # noqa: BLE001 - zenoh's ZError: nobody listens there yet
+                if router is None and not told:
+                    told = True
+                    self.echo(f"waiting for the router at {self.endpoint} (up to "
+                              f"{self.net.startup_timeout_s:.0f} s)")
                 if time.monotonic() > end or (router and router.popen.poll() is not None):
                     self.echo(f"error: no router at {self.endpoint}"
                               + (f"\n{router.tail()}" if router else ""))
@@ -380,11 +387,21 @@ def run_fleet(req: RunRequest, echo: Callable[[str], None] = print,
             echo("interrupted: stopping the fleet")
     finally:
         sup.shut_down()
+    if rc and _nothing_recorded(req.run_dir):
+        # a fleet that never started leaves no run directory behind: only its scenario.toml,
+        # which this run wrote, was there
+        shutil.rmtree(req.run_dir, ignore_errors=True)
+        echo(f"nothing was recorded: {req.run_dir} removed")
     res = sup.result
     res.rc = rc
     res.first_tick_at_s, res.last_tick_at_s = sup.watch.first_at, sup.watch.last_at
     res.last_tick = sup.watch.tick
     return res
+
+
+def _nothing_recorded(run_dir: Path) -> bool:
+    files = [p for p in run_dir.rglob("*") if p.is_file()] if run_dir.is_dir() else []
+    return [p.name for p in files] == ["scenario.toml"]
 
 
 __all__ = ["FleetResult", "Mode", "RunRequest", "run_fleet"]

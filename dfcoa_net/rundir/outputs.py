@@ -83,8 +83,10 @@ def rebuild_report(run_dir: Path) -> dict:
 
     run_dir = Path(run_dir)
     scenario_path = run_dir / "scenario.toml"
+    if not run_dir.is_dir():
+        raise FileNotFoundError("no such run directory")
     if not scenario_path.exists():
-        raise FileNotFoundError("missing scenario.toml")
+        raise FileNotFoundError("no scenario.toml in it: not a run directory of dfcoa-net")
     scenario, base = load_scenario(scenario_path)
     grid = grid_from_config(scenario.map, base)
     if mcap_segments(run_dir):

@@ -184,3 +184,57 @@ def test_a_bad_zenoh_config_file_names_itself(tmp_path):
 
 def test_status_needs_credentials(tmp_path):
     _clear_error(run_cli("status", "--connect", "tcp/127.0.0.1:1", cwd=tmp_path), "--secrets")
+
+
+# --------------------------------------------------------------------------- rough edges
+@pytest.mark.parametrize("cmd", [
+    ["status", "--insecure", "--connect", "localhost:7447"],
+    ["up", "--insecure", "--connect", "localhost:7447"],
+    ["router", "--insecure", "--listen", "localhost:7447"],
+    ["agent", "--id", "1", "--insecure", "--connect", "localhost:7447"],
+])
+def test_an_endpoint_without_its_protocol_is_named(tmp_path, cmd):
+    _clear_error(run_cli(*cmd, cwd=tmp_path), "'localhost:7447' is not PROTOCOL/ADDRESS",
+                 "tcp/127.0.0.1:7447")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_plan_on_a_map_image_points_to_its_yaml(tmp_path, shared_data):
+    depot = shared_data / "maps" / "nav2_depot"
+    _clear_error(run_cli("plan", str(depot / "depot.pgm"), "--start", "1,1", "--goal", "5,5",
+                         cwd=tmp_path), "a map image", str(depot / "depot.yaml"))
+
+
+def test_report_and_experiment_name_what_is_missing(tmp_path):
+    _clear_error(run_cli("report", str(tmp_path / "nothing"), cwd=tmp_path),
+                 "no such run directory")
+    (tmp_path / "empty").mkdir()
+    _clear_error(run_cli("report", str(tmp_path / "empty"), cwd=tmp_path),
+                 "no scenario.toml in it")
+    _clear_error(run_cli("experiment", "nosuch", cwd=tmp_path),
+                 "not a bundled experiment", "kill-each-agent", "maps")
+
+
+def test_faults_that_cannot_happen_are_refused_in_one_line(tmp_path):
+    out = _clear_error(run_cli("up", "--insecure", "--fault", "kill:agent9@1s", "--out",
+                               str(tmp_path / "r"), cwd=tmp_path), "no agent9")
+    assert "(top level)" not in out and "Value error" not in out
+    _clear_error(run_cli("up", "--insecure", "--fault", "freeze:agent1@5s+0s", "--out",
+                         str(tmp_path / "r"), cwd=tmp_path), "duration_s")
+    _clear_error(run_cli("up", "--insecure", "--fault", "kill:agent1@500s", "--out",
+                         str(tmp_path / "r"), cwd=tmp_path), "after the run's end")
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.slow
+def test_up_with_no_router_leaves_no_run_directory(tmp_path):
+    """Nobody listens at --connect: up waits the start-up timeout (60 s), says so, and
+    removes the run directory it had made, which holds nothing but its scenario."""
+    from netutil import free_port
+
+    res = run_cli("up", "--insecure", "--connect", f"tcp/127.0.0.1:{free_port()}", "--out",
+                  str(tmp_path / "r"), cwd=tmp_path, timeout_s=300)
+    out = res.stdout + res.stderr
+    assert res.returncode == 1 and "Traceback" not in out, out[-3000:]
+    assert "waiting for the router" in out and "no router at" in out
+    assert not (tmp_path / "r").exists()

@@ -144,7 +144,7 @@ def test_every_role_shell_is_process_py_in_its_folder():
 
 
 # the one exception: every configuration model lives in one module (docs/design.md section 10)
-LONGER = {"dfcoa_net.config": 660}
+LONGER = {"dfcoa_net.config": 700}
 
 
 def test_modules_read_in_one_sitting():
