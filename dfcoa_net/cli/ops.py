@@ -14,10 +14,13 @@ from dfcoa_net.cli.app import (
     ConnectOpt,
     FleetOpt,
     InsecureOpt,
+    Law,
     ModeOpt,
     SecretsOpt,
     SeedOpt,
+    Shape,
     SpeedOpt,
+    VfhProfile,
     ZenohConfigOpt,
     app,
     console,
@@ -36,9 +39,16 @@ from dfcoa_net.maps import MapError
 @app.command()
 def up(
     ctx: typer.Context,
+    scenario_arg: Annotated[str | None, typer.Argument(
+        metavar="SCENARIO", help="Bundled scenario name or TOML file (default: scenario1).",
+        show_default=False)] = None,
     agents: AgentsOpt = None,
-    scenario: Annotated[str, typer.Option(help="Bundled scenario name or TOML file.")] = (
-        "scenario1"),
+    scenario: Annotated[str | None, typer.Option(
+        "--scenario", help="The same as SCENARIO (kept for scripts that use it).")] = None,
+    shape: Annotated[Shape | None, typer.Option(help="Formation shape override.")] = None,
+    vfh_profile: Annotated[VfhProfile | None, typer.Option(help="VFH* parameter profile.")] = None,
+    law: Annotated[Law | None, typer.Option(
+        help="Formation law: corrected (default), or paper: as the paper prints it.")] = None,
     mode: ModeOpt = Mode.lockstep,
     speed: SpeedOpt = 1.0,
     seed: SeedOpt = None,
@@ -76,7 +86,10 @@ def up(
     from dfcoa_net.rundir.report import console_table
 
     setup_logging(log_config(ctx), "supervisor", 0)
-    sc, grid = load(scenario, fleet_overrides(agents, seed))
+    if scenario_arg is not None and scenario is not None and scenario_arg != scenario:
+        raise fail(f"two scenarios: {scenario_arg} and --scenario {scenario}; give one")
+    sc, grid = load(scenario_arg or scenario or "scenario1",
+                    fleet_overrides(agents, seed, shape, vfh_profile, law))
     try:
         sc = with_faults(sc, [parse_fault(f) for f in fault or ()])
     except FaultSpecError as exc:

@@ -136,6 +136,9 @@ class Collector:
             held = set(rec.ticks_held)
             rec.missing_ticks = [k for k in range(last + 1) if k not in held]
             rec.end = asdict(self.end) if self.end is not None else None
+            # a world stopped by a signal (up's Ctrl-C, SIGTERM) ended a mission it had not
+            # finished: the run was interrupted, as a Ctrl-C of simulate is
+            rec.interrupted = rec.end is not None and rec.end["reason"] == "stopped"
             rec.truth_digest = digest.hexdigest()
             if self.loop_latency is not None:
                 rec.latency_hdr = self.loop_latency.encode().decode()

@@ -238,3 +238,15 @@ def test_up_with_no_router_leaves_no_run_directory(tmp_path):
     assert res.returncode == 1 and "Traceback" not in out, out[-3000:]
     assert "waiting for the router" in out and "no router at" in out
     assert not (tmp_path / "r").exists()
+
+
+def test_up_takes_its_scenario_and_overrides_as_simulate_does(tmp_path):
+    """``up SCENARIO --shape`` (like simulate): the same refusal, naming the same agents."""
+    args = ["scenario1", "--shape", "line", "--agents", "12"]
+    sim = _clear_error(run_cli("simulate", *args, "--out", str(tmp_path / "s"), cwd=tmp_path),
+                       "agent 12")
+    up = _clear_error(run_cli("up", *args, "--insecure", "--out", str(tmp_path / "u"),
+                              cwd=tmp_path), "agent 12")
+    assert sim.strip().splitlines()[-1] == up.strip().splitlines()[-1]
+    _clear_error(run_cli("up", "scenario1", "--scenario", "scenario2", "--insecure",
+                         cwd=tmp_path), "two scenarios")

@@ -208,8 +208,11 @@ def test_ctrl_c_stops_the_fleet_and_keeps_a_readable_recording(tmp_path):
             os.kill(pid, 0)
     m = json.loads((run / "metrics.json").read_text())
     assert 0 < m["ticks"] < 12000 and m["collisions"] == 0 and not m["goal_reached"]
+    assert m["interrupted"] and "interrupted" in m["verdict"]["codes"]
+    assert "interrupted before the end" in (run / "report.md").read_text()
     rep = run_cli("report", str(run), cwd=tmp_path)  # the MCAP alone still rebuilds it
     assert rep.returncode == 0, rep.stderr[-2000:]
+    assert json.loads((run / "metrics.json").read_text())["interrupted"]
 
 
 @pytest.mark.slow
@@ -256,7 +259,7 @@ def test_lockstep_up_with_an_adapting_formation_equals_simulate(tmp_path):
                       (18.0, 0.0, 22.0, 9.35), (18.0, 10.65, 22.0, 20.0)]))
     path = tmp_path / "door.toml"
     path.write_text(scenario_toml(sc))
-    up = run_cli("up", "--scenario", str(path), "--out", str(tmp_path / "up"), "--fleet",
+    up = run_cli("up", str(path), "--out", str(tmp_path / "up"), "--fleet",
                  "door", cwd=tmp_path)
     assert up.returncode == 0, up.stdout[-3000:] + up.stderr[-3000:]
     sim = run_cli("simulate", str(path), "--out", str(tmp_path / "sim"), "--no-plots",
@@ -267,3 +270,19 @@ def test_lockstep_up_with_an_adapting_formation_equals_simulate(tmp_path):
     assert list(_differences(a, b)) == [(".mode", "lockstep", "simulate")]
     shape = load_recording(tmp_path / "up" / "arrays.npz").vl_shape
     assert shape[:, 1].max() == pytest.approx(1.0)  # the fleet did file into a column
+
+
+@pytest.mark.slow
+def test_the_python_api_runs_the_networked_fleet_as_up_does(tmp_path):
+    """``dfcoa_net.up`` from Python: the lockstep fleet of processes, secured by default,
+    gives the figures ``dfcoa_net.simulate`` gives."""
+    import dfcoa_net as dn
+
+    sc = dn.load_scenario("scenario1", duration_s=20.0)
+    lines: list[str] = []
+    net = dn.up(sc, out=tmp_path / "up", fleet="api", echo=lines.append)
+    ref = dn.simulate(sc)
+    assert net.rc == 1 and net.run_dir == tmp_path / "up"  # 20 s: the time cap, as simulate
+    assert list(_differences(net.metrics, ref.metrics)) == [(".mode", "lockstep", "simulate")]
+    assert any("world (pid" in line for line in lines)
+    assert (tmp_path / "up" / "zenoh" / "router.json").exists()  # secured: its ACL written
