@@ -1,7 +1,8 @@
 """The ``dfcoa-net`` command line: thin typer commands that delegate to the library.
 
 One module per group of commands (``runs``: in this process; ``ops``: a networked fleet;
-``roles``: the processes of a fleet; ``bench``: benchmarks); ``app`` holds what they share.
+``roles``: the processes of a fleet; ``fleetctl``: logs and stop of a running one; ``bench``:
+benchmarks); ``app`` holds what they share.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import sys
 
 from dfcoa_net.cli import (  # noqa: F401 - registers the commands
     bench,
+    fleetctl,
     ops,
     roles,
     runs,

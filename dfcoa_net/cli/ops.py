@@ -11,7 +11,6 @@ from pydantic import ValidationError
 
 from dfcoa_net.cli.app import (
     AgentsOpt,
-    ConnectOpt,
     FleetOpt,
     InsecureOpt,
     Law,
@@ -163,30 +162,56 @@ def experiment(
 
 
 @app.command()
-def status(ctx: typer.Context, connect: ConnectOpt, fleet: FleetOpt = "default",
+def status(ctx: typer.Context,
+           run_dir: Annotated[Path | None, typer.Argument(
+               help="A running up's run directory: its fleet.json gives the endpoint, the "
+               "fleet and its secrets.", show_default=False)] = None,
+           connect: Annotated[list[str] | None, typer.Option(
+               help="The fleet's router endpoint, e.g. tcp/127.0.0.1:7447 (repeatable; "
+               "instead of RUN_DIR).")] = None,
+           fleet: FleetOpt = "default",
            listen_s: Annotated[float, typer.Option(min=0.1, help="Seconds to listen.")] = 1.0,
+           watch: Annotated[float | None, typer.Option(
+               min=0.5, help="Ask again every this many seconds, until Ctrl-C.")] = None,
            secrets: SecretsOpt = None, insecure: InsecureOpt = False,
            zenoh_config: ZenohConfigOpt = None) -> None:
     """The live processes of a fleet (from their liveliness tokens) with their last tick."""
+    import time
+
     from rich.table import Table
 
-    from dfcoa_net.ops.status import fleet_status
+    from dfcoa_net.ops.status import fleet_status, read_fleet_file
 
     setup_logging(log_config(ctx), "supervisor", "status")
     try:
+        if run_dir is not None:
+            info = read_fleet_file(run_dir)
+            connect, fleet = connect or [info["endpoint"]], info["fleet"]
+            if secrets is None and not insecure:
+                secrets = None if info["secrets"] is None else Path(info["secrets"])
+                insecure = secrets is None
+        if not connect:
+            raise fail("status: give a run directory of up, or --connect ENDPOINT")
         if secrets is None and not insecure:
             raise fail("status: give the fleet's --secrets DIR (its supervisor's identity "
                        "reads the tokens), or --insecure")
-        rows = fleet_status(NetworkConfig(connect=connect, fleet=fleet, secrets=secrets,
-                                          identity=None if insecure else "supervisor",
-                                          zenoh_config=zenoh_config), listen_s)
+        net = NetworkConfig(connect=connect, fleet=fleet, secrets=secrets,
+                            identity=None if insecure else "supervisor",
+                            zenoh_config=zenoh_config)
+        while True:
+            rows = fleet_status(net, listen_s)
+            t = Table(title=f"fleet '{fleet}' via {', '.join(connect)}: {len(rows)} live "
+                      f"processes" + (f" ({time.strftime('%H:%M:%S')})" if watch else ""))
+            for col in ("role", "id", "last tick"):
+                t.add_column(col)
+            for r in rows:
+                t.add_row(r["role"], r["id"],
+                          "-" if r["last_tick"] is None else str(r["last_tick"]))
+            console.print(t)
+            if watch is None:
+                break
+            time.sleep(watch)
     except ValidationError as exc:
         raise fail(format_validation_error("command line", exc)) from exc
     except (ValueError, RuntimeError) as exc:  # unreadable secrets; a refused session
         raise fail(f"status: {str(exc).split(' at /')[0]}") from exc
-    t = Table(title=f"fleet '{fleet}' via {', '.join(connect)}: {len(rows)} live processes")
-    for col in ("role", "id", "last tick"):
-        t.add_column(col)
-    for r in rows:
-        t.add_row(r["role"], r["id"], "-" if r["last_tick"] is None else str(r["last_tick"]))
-    console.print(t)

@@ -6,8 +6,10 @@ the clock, the VL state and every agent's status to report the newest tick each 
 
 from __future__ import annotations
 
+import json
 import threading
 import time
+from pathlib import Path
 
 from dfcoa_net.config import NetworkConfig
 from dfcoa_net.net import keys
@@ -40,3 +42,33 @@ def fleet_status(net: NetworkConfig, listen_s: float = 1.0) -> list[dict]:
     rows = [{"role": r, "id": i, "last_tick": last.get((r, i))} for r, i in alive]
     return sorted(rows, key=lambda x: (order.get(x["role"], 99),
                                        int(x["id"]) if x["id"].isdigit() else 0, x["id"]))
+
+
+def read_fleet_file(run_dir: Path) -> dict:
+    """A run directory's ``fleet.json`` (written by ``up``'s supervisor): ``fleet``,
+    ``endpoint``, ``secrets``, ``supervisor_pid``, ``running``, ``processes``; ``ValueError``
+    with a one-line reason when there is none."""
+    f = Path(run_dir) / "fleet.json"
+    if not Path(run_dir).is_dir():
+        raise ValueError(f"{run_dir}: no such run directory")
+    try:
+        info = json.loads(f.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{run_dir}: no fleet.json in it (not a run of dfcoa-net up, or one "
+                         "from before fleet.json)") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{f}: unreadable ({exc})") from None
+    if not isinstance(info, dict) or not {"fleet", "endpoint", "supervisor_pid"} <= set(info):
+        raise ValueError(f"{f}: not a fleet file of dfcoa-net up")
+    return info
+
+
+def supervisor_alive(info: dict) -> bool:
+    """Whether the fleet file's supervisor is still that ``dfcoa-net up`` (a pid can be reused:
+    its command line must name dfcoa_net)."""
+    pid = int(info["supervisor_pid"])
+    try:
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return False
+    return b"dfcoa" in cmdline and bool(info.get("running", False))

@@ -45,7 +45,7 @@ from dfcoa_net.ops.fault_runner import FaultRunner
 from dfcoa_net.ops.procs import Proc, ProcessGroup, free_port
 from dfcoa_net.ops.request import RunRequest
 from dfcoa_net.ops.security import RunSecurity
-from dfcoa_net.rundir.files import EXIT_DISK_FULL
+from dfcoa_net.rundir.files import EXIT_DISK_FULL, write_atomic
 
 # a role's liveliness token (role, id) per process name (a router's is outside the fleet)
 _TOKENS = {"recorder": ("recorder", "0"), "leader": ("leader", "primary"),
@@ -148,8 +148,22 @@ class Supervisor:
 
     def start(self, name: str, resume: bool = False) -> Proc:
         # the recorder only listens: it yields the CPU to the tick's critical path
-        return self.group.start(name, self.args_for(name, resume), expected_exit=name != "router",
+        proc = self.group.start(name, self.args_for(name, resume), expected_exit=name != "router",
                                 nice=10 if name == "recorder" else 0)
+        self.write_fleet_file(running=True)
+        return proc
+
+    def write_fleet_file(self, running: bool) -> None:
+        """``RUN_DIR/fleet.json``: how to reach this fleet while it runs (``dfcoa-net status``,
+        ``logs``, ``stop`` read it): its endpoint, name, secrets directory and every pid."""
+        info = {"fleet": self.req.fleet, "endpoint": self.endpoint,
+                "secrets": None if self.security.dir is None else str(self.security.dir),
+                "supervisor_pid": os.getpid(), "running": running,
+                "processes": {p.name: p.popen.pid for p in self.group.procs}}
+        try:
+            write_atomic(self.req.run_dir / "fleet.json", json.dumps(info, indent=2) + "\n")
+        except OSError:
+            pass  # a full disk is the recorder's to report: the fleet runs on without it
 
     def _check(self) -> int | None:
         """Apply the restart policy to a process that died unexpectedly; 1 when it cannot."""
@@ -387,6 +401,8 @@ def run_fleet(req: RunRequest, echo: Callable[[str], None] = print,
             echo("interrupted: stopping the fleet")
     finally:
         sup.shut_down()
+        if (req.run_dir / "fleet.json").exists():
+            sup.write_fleet_file(running=False)
     if rc and _nothing_recorded(req.run_dir):
         # a fleet that never started leaves no run directory behind: only its scenario.toml,
         # which this run wrote, was there
@@ -401,7 +417,7 @@ def run_fleet(req: RunRequest, echo: Callable[[str], None] = print,
 
 def _nothing_recorded(run_dir: Path) -> bool:
     files = [p for p in run_dir.rglob("*") if p.is_file()] if run_dir.is_dir() else []
-    return [p.name for p in files] == ["scenario.toml"]
+    return sorted(p.name for p in files) in (["scenario.toml"], ["fleet.json", "scenario.toml"])
 
 
 __all__ = ["FleetResult", "Mode", "RunRequest", "run_fleet"]
