@@ -28,11 +28,22 @@ from dfcoa_net.maps import MapError
 @app.command()
 def scenarios() -> None:
     """List the bundled scenarios."""
+    from rich.table import Table
+
     from dfcoa_net.loader import bundled_scenarios, load_scenario
 
+    t = Table(title="bundled scenarios (dfcoa-net simulate NAME, dfcoa-net up NAME)")
+    for col in ("name", "UGVs", "map", "start -> goal", "description"):
+        t.add_column(col, overflow="fold")
     for name, path in bundled_scenarios().items():
         sc, _ = load_scenario(path)
-        console.print(f"[bold]{name}[/bold]  {sc.description}  ({path})", highlight=False)
+        m = sc.map
+        where = (f"{m.width_m:g} x {m.height_m:g} m" if m.source == "shapes" else
+                 f"{m.source}: {Path(m.path or '').name}")
+        t.add_row(name, str(sc.formation.n_agents), where,
+                  f"({sc.start[0]:g}, {sc.start[1]:g}) -> ({sc.goal[0]:g}, {sc.goal[1]:g})",
+                  sc.description)
+    console.print(t)
 
 
 @app.command()
