@@ -7,6 +7,7 @@ the clock, the VL state and every agent's status to report the newest tick each 
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
 from pathlib import Path
@@ -14,6 +15,7 @@ from pathlib import Path
 from dfcoa_net.config import NetworkConfig
 from dfcoa_net.net import keys
 from dfcoa_net.net.scaffold import ProcessShell
+from dfcoa_net.rundir.files import write_atomic
 
 
 def fleet_status(net: NetworkConfig, listen_s: float = 1.0) -> list[dict]:
@@ -42,6 +44,20 @@ def fleet_status(net: NetworkConfig, listen_s: float = 1.0) -> list[dict]:
     rows = [{"role": r, "id": i, "last_tick": last.get((r, i))} for r, i in alive]
     return sorted(rows, key=lambda x: (order.get(x["role"], 99),
                                        int(x["id"]) if x["id"].isdigit() else 0, x["id"]))
+
+
+def write_fleet_file(run_dir: Path, fleet: str, endpoint: str, secrets: Path | None,
+                     running: bool, processes: dict[str, int]) -> None:
+    """``RUN_DIR/fleet.json``: how to reach a fleet while it runs (``dfcoa-net status``,
+    ``logs``, ``stop`` read it): its endpoint, name, secrets directory, this supervisor's pid
+    and every process's."""
+    info = {"fleet": fleet, "endpoint": endpoint,
+            "secrets": None if secrets is None else str(secrets),
+            "supervisor_pid": os.getpid(), "running": running, "processes": processes}
+    try:
+        write_atomic(Path(run_dir) / "fleet.json", json.dumps(info, indent=2) + "\n")
+    except OSError:
+        pass  # a full disk is the recorder's to report: the fleet runs on without it
 
 
 def read_fleet_file(run_dir: Path) -> dict:

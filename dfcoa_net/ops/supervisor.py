@@ -45,7 +45,8 @@ from dfcoa_net.ops.fault_runner import FaultRunner
 from dfcoa_net.ops.procs import Proc, ProcessGroup, free_port
 from dfcoa_net.ops.request import RunRequest
 from dfcoa_net.ops.security import RunSecurity
-from dfcoa_net.rundir.files import EXIT_DISK_FULL, write_atomic
+from dfcoa_net.ops.status import write_fleet_file
+from dfcoa_net.rundir.files import EXIT_DISK_FULL
 
 # a role's liveliness token (role, id) per process name (a router's is outside the fleet)
 _TOKENS = {"recorder": ("recorder", "0"), "leader": ("leader", "primary"),
@@ -154,16 +155,9 @@ class Supervisor:
         return proc
 
     def write_fleet_file(self, running: bool) -> None:
-        """``RUN_DIR/fleet.json``: how to reach this fleet while it runs (``dfcoa-net status``,
-        ``logs``, ``stop`` read it): its endpoint, name, secrets directory and every pid."""
-        info = {"fleet": self.req.fleet, "endpoint": self.endpoint,
-                "secrets": None if self.security.dir is None else str(self.security.dir),
-                "supervisor_pid": os.getpid(), "running": running,
-                "processes": {p.name: p.popen.pid for p in self.group.procs}}
-        try:
-            write_atomic(self.req.run_dir / "fleet.json", json.dumps(info, indent=2) + "\n")
-        except OSError:
-            pass  # a full disk is the recorder's to report: the fleet runs on without it
+        """``RUN_DIR/fleet.json`` (``ops.status``): how to reach this fleet while it runs."""
+        write_fleet_file(self.req.run_dir, self.req.fleet, self.endpoint, self.security.dir,
+                         running, {p.name: p.popen.pid for p in self.group.procs})
 
     def _check(self) -> int | None:
         """Apply the restart policy to a process that died unexpectedly; 1 when it cannot."""
