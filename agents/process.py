@@ -28,7 +28,7 @@ from dfcoa_net.fleet import Setup, fleet_setup, make_agent
 from dfcoa_net.localization import LikelihoodField
 from dfcoa_net.localization.motion import apply_odometry_increment
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.net import keys, messages
+from dfcoa_net.net import keys, messages, mission_check
 from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.state import Command
 
@@ -123,6 +123,8 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, net: Netwo
                      lambda _k, f: ans.offer(ans.pairing.add_sensors, f, "sensors"),
                      agent_id=agent_id)
         sh.leave_with_world()
+        if not mission_check.joins(sh, setup.digest, scenario.name):
+            return mission_check.EXIT_MISMATCH
         sh.ready()  # after the subscriptions: ready means ready
         while sh.running(0.05):
             if not lockstep:  # lockstep has no wall-clock timeouts: slow is not dead

@@ -9,6 +9,8 @@ are the single place that decides the random streams, seeded from (seed, role).
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from dataclasses import dataclass
 
@@ -58,6 +60,22 @@ class Setup:
     @property
     def n_agents(self) -> int:
         return self.scenario.formation.n_agents
+
+    @property
+    def digest(self) -> str:
+        """16 hex digits of the resolved scenario and the map's cells: equal on every host
+        that runs the same mission. The map's file path (each host has its own) and the
+        file's name and descriptions are left out; the map's cells, resolution and origin
+        are in."""
+        data = self.scenario.model_dump(mode="json")
+        data["map"].pop("path", None)
+        for words in ("name", "description", "notes"):  # what a file says of itself
+            data.pop(words, None)
+        h = hashlib.sha256(json.dumps(data, sort_keys=True).encode())
+        h.update(np.ascontiguousarray(self.grid.blocked).tobytes())
+        h.update(json.dumps([self.grid.resolution_m, list(self.grid.origin_xy),
+                             list(self.grid.blocked.shape)]).encode())
+        return h.hexdigest()[:16]
 
     @property
     def seed(self) -> int:

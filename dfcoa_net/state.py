@@ -53,6 +53,15 @@ POSE = Array(F8, (3,), Poses("max_abs_m"))
 TWIST = Array(F8, (2,), Finite("max_abs_rate"))  # also wheel speeds
 
 
+@message("scenario")
+@dataclass(frozen=True)
+class ScenarioDigest:
+    """What the world runs (``fleet.scenario_digest``): a process started from another
+    scenario file, or another map, refuses to join (docs/design.md section 1)."""
+
+    digest: str = wire(Word())
+
+
 @message("clock")
 @dataclass(frozen=True)
 class Clock:
@@ -256,4 +265,4 @@ class SeqCounts:
 
 # every wire message, in the order of ``messages.KINDS``
 MESSAGE_TYPES = (Clock, VLState, Plan, SensorFrame, Command, AgentStatus, TruthFrame, Event,
-                 MissionEnd, LatencyInterval, SeqCounts)
+                 MissionEnd, LatencyInterval, SeqCounts, ScenarioDigest)

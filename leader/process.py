@@ -25,7 +25,7 @@ from dfcoa_net.fleet import Setup, fleet_setup
 from dfcoa_net.leader.core import VirtualLeader
 from dfcoa_net.leader.shaper import shaper_for
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.net import keys, messages
+from dfcoa_net.net import keys, messages, mission_check
 from dfcoa_net.net.gate import Horizon
 from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.state import Event, Plan
@@ -55,6 +55,8 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
 
         sh.subscribe("clock", keys.clock(sh.fleet), on_clock)
         sh.leave_with_world()
+        if not mission_check.joins(sh, setup.digest, scenario.name):
+            return mission_check.EXIT_MISMATCH
         vl, next_tick = VirtualLeader(scenario, setup.plan,
                                       shaper=shaper_for(scenario, grid, setup.plan)), 0
         if standby:

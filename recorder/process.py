@@ -34,7 +34,7 @@ from pathlib import Path
 from dfcoa_net.config import Mode, NetworkConfig, Scenario
 from dfcoa_net.fleet import fleet_setup
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.net import keys, messages
+from dfcoa_net.net import keys, messages, mission_check
 from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.net.validate import DecodeError
 from dfcoa_net.recorder.sink import FULL, Sink
@@ -107,6 +107,8 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
 
         sh.subscribe_raw(keys.everything(sh.fleet), on_any)
         sh.leave_with_world()  # the world finished (or died): the mission is over
+        if not mission_check.joins(sh, setup.digest, scenario.name):
+            return mission_check.EXIT_MISMATCH
         sh.ready()
         _record(sh, sink)
         if sh.world_ended.is_set() and not sink.full:
@@ -162,6 +164,8 @@ def _run_soak(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, run_d
 
         sh.subscribe_raw(keys.everything(sh.fleet), on_any)
         sh.leave_with_world()
+        if not mission_check.joins(sh, setup.digest, scenario.name):
+            return mission_check.EXIT_MISMATCH
         sh.ready()
 
         def rotate() -> None:

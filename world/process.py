@@ -28,7 +28,7 @@ import numpy as np
 from dfcoa_net.config import Mode, NetworkConfig, Scenario
 from dfcoa_net.fleet import StopRule, fleet_setup, make_world
 from dfcoa_net.maps import OccupancyGrid
-from dfcoa_net.net import keys, messages
+from dfcoa_net.net import keys, messages, mission_check
 from dfcoa_net.net.scaffold import ProcessShell
 from dfcoa_net.state import Clock, Event, MissionEnd, TruthFrame
 from dfcoa_net.world.commands import CommandHold
@@ -38,7 +38,8 @@ from dfcoa_net.world.inbox import Inbox
 def run_world(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
               mode: Mode = Mode.lockstep, speed: float = 1.0) -> int:
     lockstep = mode == Mode.lockstep
-    world = make_world(fleet_setup(scenario, grid))
+    setup = fleet_setup(scenario, grid)
+    world = make_world(setup)
     n = scenario.formation.n_agents
     # how long a token may go without traffic: lockstep's answer deadline, realtime's braking
     traffic_s = net.lockstep_deadline_s if lockstep else scenario.timeouts.cmd_timeout_s
@@ -53,6 +54,7 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
         sh.subscribe("vl_state", keys.vl_state(sh.fleet), box.on_vl)
         sh.subscribe("cmd", keys.all_cmds(sh.fleet), box.on_cmd)
         sh.watch_alive(box.on_alive)
+        mission_check.announce(sh, setup.digest)
         sh.ready()
         needed = {("leader", "primary"), ("recorder", "0")} | {
             ("agent", str(i + 1)) for i in range(n)}

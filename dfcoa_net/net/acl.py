@@ -84,11 +84,12 @@ def grants(fleet: str, ident: Identity) -> Grant:
         i = ident.agent_id
         return Grant(publish=[keys.cmd(fleet, i), keys.status(fleet, i),
                               *_telemetry(fleet, f"agent{i}")],
-                     subscribe=[keys.vl_state(fleet), keys.sensors(fleet, i)],
+                     subscribe=[keys.vl_state(fleet), keys.sensors(fleet, i),
+                                keys.scenario(fleet)],
                      tokens=[keys.alive(fleet, "agent", i)], watch=base_watch)
     if ident.role == "world":
         return Grant(publish=[keys.clock(fleet), keys.truth(fleet), keys.mission_end(fleet),
-                              keys.events(fleet), keys.all_sensors(fleet),
+                              keys.events(fleet), keys.all_sensors(fleet), keys.scenario(fleet),
                               *_telemetry(fleet, "world")],
                      subscribe=[keys.vl_state(fleet), keys.all_cmds(fleet)],
                      tokens=[keys.alive(fleet, "world", "0"), keys.alive(fleet, "world", "done")],
@@ -97,7 +98,7 @@ def grants(fleet: str, ident: Identity) -> Grant:
         return Grant(publish=[keys.vl_state(fleet), keys.vl_plan(fleet), keys.events(fleet),
                               *_telemetry(fleet, "leader-primary"),
                               *_telemetry(fleet, "leader-standby")],
-                     subscribe=[keys.clock(fleet), keys.vl_state(fleet)],
+                     subscribe=[keys.clock(fleet), keys.vl_state(fleet), keys.scenario(fleet)],
                      tokens=[keys.alive(fleet, "leader", "primary"),
                              keys.alive(fleet, "leader", "standby")],
                      watch=[*base_watch, keys.role_alive(fleet, "leader")])

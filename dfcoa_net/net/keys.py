@@ -47,6 +47,12 @@ def mission_end(fleet: str) -> str:
     return f"{_base(fleet)}/world/end"
 
 
+def scenario(fleet: str) -> str:
+    """The world's scenario digest (``state.ScenarioDigest``), announced all run: every other
+    process compares its own before it declares itself ready."""
+    return f"{_base(fleet)}/world/scenario"
+
+
 def vl_state(fleet: str) -> str:
     return f"{_base(fleet)}/vl/state"
 

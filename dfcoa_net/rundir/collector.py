@@ -150,7 +150,8 @@ def kind_of(key: str, fleet: str) -> str | None:
     """The message kind a key expression of this fleet carries (None: not one of ours)."""
     fixed = {keys.clock(fleet): "clock", keys.truth(fleet): "truth",
              keys.vl_state(fleet): "vl_state", keys.vl_plan(fleet): "vl_plan",
-             keys.events(fleet): "event", keys.mission_end(fleet): "end"}
+             keys.events(fleet): "event", keys.mission_end(fleet): "end",
+             keys.scenario(fleet): "scenario"}
     if key in fixed:
         return fixed[key]
     telemetry = keys.parse_telemetry(key, fleet)

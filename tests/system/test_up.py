@@ -286,3 +286,33 @@ def test_the_python_api_runs_the_networked_fleet_as_up_does(tmp_path):
     assert list(_differences(net.metrics, ref.metrics)) == [(".mode", "lockstep", "simulate")]
     assert any("world (pid" in line for line in lines)
     assert (tmp_path / "up" / "zenoh" / "router.json").exists()  # secured: its ACL written
+
+
+@pytest.mark.slow
+def test_a_host_started_from_another_scenario_refuses_to_join(tmp_path):
+    """Two hosts on one router: the world's from scenario 1, the agents' from a copy with
+    another goal. The agents refuse before they declare themselves (their log says why, their
+    up says it failed); the world's host never starts ticking."""
+    sc, _ = load_scenario(resolve_scenario("scenario1"))
+    other = tmp_path / "other.toml"
+    other.write_text(scenario_toml(sc.with_overrides(goal=(30.0, 14.0))))
+    router = RouterProc(free_port())
+    common = ["--agents", "4", "--fleet", "mismatch", "--insecure", "--connect", router.endpoint]
+    host1 = subprocess.Popen(
+        [sys.executable, "-m", "dfcoa_net.cli", "up", "scenario1", *common, "--only",
+         "world,leader,recorder", "--out", str(tmp_path / "host1")],
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        host2 = run_cli("up", str(other), *common, "--only", "agents:1-4", "--out",
+                        str(tmp_path / "host2"), cwd=tmp_path, timeout_s=TIMEOUT_S)
+    finally:
+        host1.kill()
+        host1.communicate(timeout=60)
+        router.stop()
+    out = host2.stdout + host2.stderr
+    assert host2.returncode != 0 and "Traceback" not in out, out[-3000:]
+    log = (tmp_path / "host2" / "logs" / "agent1.log").read_text()
+    assert "is not the mission the world runs" in log and "same scenario file" in log
+    # up shows the failing agent's log (its console may wrap the line)
+    assert "is not the mission the world runs" in " ".join(out.split())
+    assert not ticking(tmp_path / "host1")

@@ -168,7 +168,7 @@ def test_every_message_type_has_a_kind_and_round_trips():
     declared = [c for c in vars(state).values() if isinstance(c, type) and "__wire__" in vars(c)]
     assert set(declared) == set(state.MESSAGE_TYPES) == set(M.TYPES.values())
     assert M.KINDS == ("clock", "vl_state", "vl_plan", "sensors", "cmd", "status", "truth",
-                       "event", "end", "hdr", "seqs")
+                       "event", "end", "hdr", "seqs", "scenario")
     for kind, cls in M.TYPES.items():
         msg = example(kind)
         assert type(msg) is cls and cls.__wire__.kind == kind

@@ -26,10 +26,11 @@ def _allowed(acl: dict, name: str, message: str, flow: str) -> set[str]:
 def test_an_agent_hears_the_vl_state_and_its_own_sensors_and_says_its_own_command():
     acl = access_control("f", fleet_identities(4))
     assert acl["default_permission"] == "deny" and acl["enabled"] is True
+    # the VL state, its own sensors, and the world's mission digest (net/mission_check.py)
     assert _allowed(acl, "agent-3", "declare_subscriber", "ingress") == {
-        keys.vl_state("f"), keys.sensors("f", 3)}
-    assert _allowed(acl, "agent-3", "put", "egress") == {keys.vl_state("f"),
-                                                          keys.sensors("f", 3)}
+        keys.vl_state("f"), keys.sensors("f", 3), keys.scenario("f")}
+    assert _allowed(acl, "agent-3", "put", "egress") == {
+        keys.vl_state("f"), keys.sensors("f", 3), keys.scenario("f")}
     assert _allowed(acl, "agent-3", "put", "ingress") == {
         keys.cmd("f", 3), keys.status("f", 3), keys.telemetry("f", "agent3", "hdr"),
         keys.telemetry("f", "agent3", "seqs")}
@@ -42,12 +43,12 @@ def test_an_agent_hears_the_vl_state_and_its_own_sensors_and_says_its_own_comman
 def test_the_world_the_leader_and_the_recorder_get_their_roles_topics_only():
     acl = access_control("f", fleet_identities(2))
     assert _allowed(acl, "world", "put", "ingress") >= {
-        keys.clock("f"), keys.truth("f"), keys.all_sensors("f")}
+        keys.clock("f"), keys.truth("f"), keys.all_sensors("f"), keys.scenario("f")}
     assert _allowed(acl, "world", "declare_subscriber", "ingress") == {
         keys.vl_state("f"), keys.all_cmds("f")}
     assert keys.vl_state("f") in _allowed(acl, "leader", "put", "ingress")
     assert _allowed(acl, "leader", "declare_subscriber", "ingress") == {
-        keys.clock("f"), keys.vl_state("f")}
+        keys.clock("f"), keys.vl_state("f"), keys.scenario("f")}
     # the recorder hears everything and says only its own telemetry
     assert _allowed(acl, "recorder", "declare_subscriber", "ingress") == {keys.everything("f")}
     assert _allowed(acl, "recorder", "put", "ingress") == {

@@ -15,6 +15,7 @@ from dfcoa_net.state import (
     LatencyInterval,
     MissionEnd,
     Plan,
+    ScenarioDigest,
     SensorFrame,
     SeqCounts,
     TruthFrame,
@@ -41,4 +42,5 @@ EXAMPLES = {
                            "HISTFAAAACh4nJNpmSzMwMDAxQABzFCaEUKzQ2gmCM0CoZkgNCOEBgAyRgEV"),
     "seqs": SeqCounts("world", 1.7e9, 1.7e9 + 10,
                       [("ugv-3-cmd", "agent3-1234", True, 100, 1, 0, 0)]),
+    "scenario": ScenarioDigest("0123456789abcdef"),
 }
