@@ -123,10 +123,9 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, net: Netwo
                      lambda _k, f: ans.offer(ans.pairing.add_sensors, f, "sensors"),
                      agent_id=agent_id)
         sh.leave_with_world()
-        if not mission_check.joins(sh, setup.digest, scenario.name):
-            return mission_check.EXIT_MISMATCH
+        refused = mission_check.watch(sh, setup.digest, scenario.name)
         sh.ready()  # after the subscriptions: ready means ready
         while sh.running(0.05):
             if not lockstep:  # lockstep has no wall-clock timeouts: slow is not dead
                 ans.stop_if_starved(scenario.timeouts.sensor_timeout_s)
-    return 0
+    return mission_check.EXIT_MISMATCH if refused.is_set() else 0

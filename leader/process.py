@@ -55,14 +55,13 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
 
         sh.subscribe("clock", keys.clock(sh.fleet), on_clock)
         sh.leave_with_world()
-        if not mission_check.joins(sh, setup.digest, scenario.name):
-            return mission_check.EXIT_MISMATCH
+        refused = mission_check.watch(sh, setup.digest, scenario.name)
         vl, next_tick = VirtualLeader(scenario, setup.plan,
                                       shaper=shaper_for(scenario, grid, setup.plan)), 0
         if standby:
             taken = _stand_by(sh, setup, ticks)
-            if taken is None:
-                return 0  # the mission ended with the primary in charge
+            if taken is None:  # the mission ended with the primary in charge
+                return mission_check.EXIT_MISMATCH if refused.is_set() else 0
             vl, next_tick = taken
         sh.ready("primary")
         st = setup.plan.stats
@@ -89,7 +88,7 @@ def run_leader(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
                     state_pub.put(messages.encode(state))
             if clock.tick % net.plan_every_ticks == 0:
                 plan_pub.put(plan_msg)
-    return 0
+    return mission_check.EXIT_MISMATCH if refused.is_set() else 0
 
 
 class _Primary:

@@ -107,8 +107,7 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
 
         sh.subscribe_raw(keys.everything(sh.fleet), on_any)
         sh.leave_with_world()  # the world finished (or died): the mission is over
-        if not mission_check.joins(sh, setup.digest, scenario.name):
-            return mission_check.EXIT_MISMATCH
+        other_mission = mission_check.watch(sh, setup.digest, scenario.name)
         sh.ready()
         _record(sh, sink)
         if sh.world_ended.is_set() and not sink.full:
@@ -118,6 +117,8 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
         sh.flush_telemetry()
         sh.fs.close()  # no message may arrive while the file closes
         sink.close({"invalid_messages": sh.drops.total})
+    if other_mission.is_set():
+        return mission_check.EXIT_MISMATCH  # nothing of another mission is this run's
     if sink.full:
         sh.log.error("disk full at %s: the recording stopped; the figures cover what was "
                      "recorded", run_dir)
@@ -164,8 +165,7 @@ def _run_soak(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, run_d
 
         sh.subscribe_raw(keys.everything(sh.fleet), on_any)
         sh.leave_with_world()
-        if not mission_check.joins(sh, setup.digest, scenario.name):
-            return mission_check.EXIT_MISMATCH
+        other_mission = mission_check.watch(sh, setup.digest, scenario.name)
         sh.ready()
 
         def rotate() -> None:
@@ -179,6 +179,8 @@ def _run_soak(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, run_d
         sh.fs.close()
         sink.close({"invalid_messages": sh.drops.total})
         files.close()
+    if other_mission.is_set():
+        return mission_check.EXIT_MISMATCH
     if sink.full:
         sh.log.error("disk full at %s: the recording stopped", run_dir)
         return EXIT_DISK_FULL

@@ -1,8 +1,9 @@
 """One mission for the whole fleet (docs/design.md section 1, "Readiness by protocol"): the
 world announces the digest of what it runs (``fleet.Setup.digest``: the resolved scenario and
-the map's cells) on ``keys.scenario`` all run, twice a second; every other process compares
-its own before it declares itself ready, and refuses to join a different mission (exit
-``EXIT_MISMATCH``, the reason in its log, which its supervisor shows). Measured
+the map's cells) on ``keys.scenario`` all run, twice a second; every other process compares it
+with its own and leaves a different mission (exit ``EXIT_MISMATCH``, the reason in its log,
+which its supervisor shows). The world starts tick 0 only after every token has been there
+for a second more, the time such a process takes to hear it and leave. Measured
 before: two hosts started from different scenario files ran to exit 0, with 19 m of
 localisation error.
 """
@@ -38,24 +39,25 @@ def announce(sh, digest: str, every_s: float = 0.5) -> threading.Thread:
     return t
 
 
-def joins(sh, digest: str, what: str) -> bool:
-    """Every other process: wait for the world's digest (as long as the process runs: the
-    world may start later, on another host); False, with the reason logged as an error, when
-    it is not ``digest``. ``what`` names this process's scenario in the message."""
-    seen: list[str] = [""]
-    got = threading.Event()
+def watch(sh, digest: str, what: str) -> threading.Event:
+    """Every other process: compare the world's digest with ``digest`` when it arrives (the
+    world may start later, on another host: the process declares itself ready meanwhile, so
+    its token keeps meaning "subscribed"). On a mismatch the returned event is set, the
+    reason logged as an error and the shell stopped; the process then exits with
+    ``EXIT_MISMATCH``. ``what`` names this process's scenario in the message."""
+    refused = threading.Event()
+    heard = threading.Event()
 
     def on(_key: str, msg: ScenarioDigest) -> None:
-        seen[0] = msg.digest
-        got.set()
+        if heard.is_set():
+            return
+        heard.set()
+        if msg.digest != digest:
+            sh.log.error("%s is not the mission the world runs (scenario digest %s, the "
+                         "world's %s): start every host from the same scenario file and "
+                         "options", what, digest, msg.digest)
+            refused.set()
+            sh.stop.set()
 
     sh.subscribe("scenario", keys.scenario(sh.fleet), on)
-    while not got.wait(0.1):
-        if sh.stop.is_set():
-            return True  # stopped before the world spoke: nothing to refuse
-    if seen[0] == digest:
-        return True
-    sh.log.error("%s is not the mission the world runs (scenario digest %s, the world's %s): "
-                 "start every host from the same scenario file and options", what, digest,
-                 seen[0])
-    return False
+    return refused

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import logging
 import signal
+import socket
 import threading
 import time
 from collections.abc import Callable, Hashable
@@ -38,11 +39,34 @@ from dfcoa_net.state import LatencyInterval, SeqCounts
 
 
 def stop_on_signals() -> threading.Event:
-    """An event set by SIGINT or SIGTERM (only the main thread may install handlers)."""
+    """An event set by SIGINT or SIGTERM (only the main thread may install handlers).
+
+    The handlers do nothing in Python: the interpreter writes each signal's number to a
+    socket (``signal.set_wakeup_fd``, at C level), and a thread of its own reads it and sets
+    the event. A handler that set the event itself would take the event's lock in the main
+    thread, which may hold it already (inside ``stop.wait``): found in CI, an orphaned agent
+    stuck for good in its own SIGTERM handler after its supervisor was SIGKILLed.
+    """
     stop = threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+    if threading.current_thread() is not threading.main_thread():
+        return stop
+    rx, tx = socket.socketpair()
+    tx.setblocking(False)
+    signal.set_wakeup_fd(tx.fileno(), warn_on_full_buffer=False)
+    wanted = {int(signal.SIGINT), int(signal.SIGTERM)}
+    for sig in wanted:
+        signal.signal(sig, lambda *_: None)
+
+    def watch() -> None:
+        with rx, tx:  # both ends live as long as the process listens
+            while not stop.is_set():
+                data = rx.recv(64)
+                if not data:
+                    return
+                if wanted & set(data):
+                    stop.set()
+
+    threading.Thread(target=watch, name="signals", daemon=True).start()
     return stop
 
 
