@@ -47,11 +47,24 @@ def watch(sh, digest: str, what: str) -> threading.Event:
     ``EXIT_MISMATCH``. ``what`` names this process's scenario in the message."""
     refused = threading.Event()
     heard = threading.Event()
+    sub: list = []
+    declared = threading.Event()
+
+    def forget() -> None:
+        # heard once, the subscription goes (from a thread of its own: not inside its own
+        # callback), so that an agent's session keeps only its two data subscriptions, the
+        # decentralisation invariant (docs/design.md section 1)
+        if declared.wait(5.0):
+            try:
+                sub[0].undeclare()
+            except Exception:  # noqa: BLE001 - the session is closing: it goes with it
+                pass
 
     def on(_key: str, msg: ScenarioDigest) -> None:
         if heard.is_set():
             return
         heard.set()
+        threading.Thread(target=forget, name="mission-heard", daemon=True).start()
         if msg.digest != digest:
             sh.log.error("%s is not the mission the world runs (scenario digest %s, the "
                          "world's %s): start every host from the same scenario file and "
@@ -59,5 +72,6 @@ def watch(sh, digest: str, what: str) -> threading.Event:
             refused.set()
             sh.stop.set()
 
-    sh.subscribe("scenario", keys.scenario(sh.fleet), on)
+    sub.append(sh.subscribe("scenario", keys.scenario(sh.fleet), on))
+    declared.set()
     return refused

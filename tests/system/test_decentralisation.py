@@ -13,7 +13,7 @@ import sys
 
 import pytest
 from adminspace import AdminSpaceError, subscribers, token_owner, tokens
-from netutil import RouterProc, ctrl_c_when, free_port, slow_scenario1, wait_for
+from netutil import RouterProc, ctrl_c_when, free_port, slow_scenario1, ticking, wait_for
 
 from dfcoa_net.config import NetworkConfig
 from dfcoa_net.net import keys
@@ -43,9 +43,15 @@ def test_each_agent_session_subscribes_to_exactly_its_two_topics(tmp_path):
                 except AdminSpaceError:  # a query that timed out: ask again
                     return None
 
+            # asked twice a second: a probe that queried the router's admin space every 20 ms
+            # kept it from accepting the fleet's sessions for a minute (1 run in 4)
             assert wait_for(lambda: asked(lambda: all(token_owner(session, k)
                                                       for k in alive.values()))
-                            or proc.poll() is not None, timeout_s=180)
+                            or proc.poll() is not None, timeout_s=180, step_s=0.5)
+            # a live fleet: the world ticks (until then, an agent also listens for the
+            # world's mission digest, once: net/mission_check.py)
+            assert wait_for(lambda: ticking(run) or proc.poll() is not None, timeout_s=180,
+                            step_s=0.5)
             assert proc.poll() is None, proc.communicate(timeout=60)
             owners = {i: token_owner(session, k) for i, k in alive.items()}
             assert len(set(owners.values())) == 4  # four agent processes, four sessions
