@@ -15,6 +15,7 @@ from typing import Annotated
 import typer
 from pydantic import ValidationError
 from rich.console import Console
+from rich.markup import escape
 
 import dfcoa_net
 from dfcoa_net.config import ConfigError, LogConfig, Mode
@@ -83,7 +84,8 @@ class Law(StrEnum):
 def fail(msg: str, code: int = 2) -> typer.Exit:
     """Print ``error: MSG`` (one line per problem) and return the Exit to raise."""
     # soft_wrap: a long path in the message must stay on one line for grep and for tests
-    err_console.print(f"[red]error:[/red] {msg}", highlight=False, soft_wrap=True)
+    # the message is text, not markup: "[maps] ros_dir ..." lost its "[maps]" to rich
+    err_console.print("[red]error:[/red] " + escape(msg), highlight=False, soft_wrap=True)
     return typer.Exit(code)
 
 

@@ -250,3 +250,10 @@ def test_up_takes_its_scenario_and_overrides_as_simulate_does(tmp_path):
     assert sim.strip().splitlines()[-1] == up.strip().splitlines()[-1]
     _clear_error(run_cli("up", "scenario1", "--scenario", "scenario2", "--insecure",
                          cwd=tmp_path), "two scenarios")
+
+
+def test_an_error_that_names_a_table_keeps_its_brackets(tmp_path):
+    """A message is text, not console markup: "[maps] ros_dir" once printed as " ros_dir"."""
+    (tmp_path / "x.toml").write_text('name = "x"\n[maps]\nros_dir = "nowhere"\n')
+    _clear_error(run_cli("experiment", str(tmp_path / "x.toml"), "--out", str(tmp_path / "o"),
+                         cwd=tmp_path), "[maps] ros_dir", "no map_server YAML")
