@@ -4,18 +4,19 @@ round what holds it.
 The formation law (Eq. 15-28) and the VFH* layer (Algorithm 1) are local. An agent whose slot
 lies behind an obstacle is pushed straight at it, and VFH* steers along the obstacle's face
 until the cost of turning away from the slot wins again: in dense fields agents stay in such a
-pocket while the formation drives on (measured: the formation missed the goal in 14 of the 106
-runs of the bundled map sweep, every time with an agent left behind in one).
+pocket while the formation drives on (measured on the bundled map sweep, with the run waiting
+for the formation at the goal: 91 of 106 runs succeed without this recovery, 99 with it).
 
 ``Detour`` starts when the agent's recovery is due (``controller.recovery_after_s`` held off
 its slot without progress, ``recovery = "plan"``). It plans with A* (the leader's planner
-settings) on the agent's own map, inflated by the body and ``vfh.body_margin_m``, from the
-estimate to the slot target, and gives the point ``detour_lookahead_m`` along that path to steer
-to; it replans every ``detour_replan_s``, because the slot moves with the VL. It ends when the
-agent is within ``recovery_error_m`` of its slot or has a straight way to it, when no path
-exists, or when the safety layer has held the agent still for ``detour_replan_s`` (a neighbour
-in the way: let the law and VFH* sort it out, rather than queue behind it). Only the agent's
-map and its slot target go in: no communication, as everywhere in its pipeline.
+settings) on the agent's own map, inflated by ``room_m`` (the agent gives its body and twice
+``vfh.body_margin_m``: pure pursuit cuts corners), from the estimate to the slot target, and
+gives the point ``detour_lookahead_m`` along that path to steer to; it replans every
+``detour_replan_s``, because the slot moves with the VL. It ends when the agent is within
+``recovery_error_m`` of its slot or has a straight way to it, when no path exists, or when the
+safety layer has held the agent still for ``detour_replan_s`` (a neighbour in the way: let the
+law and VFH* sort it out, rather than queue behind it). Only the agent's map and its slot
+target go in: no communication, as everywhere in its pipeline.
 """
 
 from __future__ import annotations
