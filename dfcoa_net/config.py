@@ -442,6 +442,8 @@ class SupervisorConfig(Strict):
     # kept free on the run directory's filesystem for finishing a recording cut short by a full
     # disk (the MCAP footer, metrics.json, report.md)
     disk_reserve_mb: PosFloat = 4.0
+    # run.mcap also holds the mission in Foxglove's schemas (docs/design.md section 9)
+    record_foxglove: bool = True
 
 
 class ChaosConfig(Strict):

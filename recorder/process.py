@@ -41,9 +41,11 @@ from dfcoa_net.recorder.sink import FULL, Sink
 from dfcoa_net.recorder.soak import SoakFiles
 from dfcoa_net.recording import Recording
 from dfcoa_net.rundir.collector import Collector, kind_of, mcap_segments, recording_from_mcap
-from dfcoa_net.rundir.files import EXIT_DISK_FULL, save_recording
+from dfcoa_net.rundir.files import EXIT_DISK_FULL, mission_files, save_recording, write_atomic
 from dfcoa_net.rundir.outputs import write_outputs
 from dfcoa_net.state import Event
+from dfcoa_net.viz.layout import layout_for
+from dfcoa_net.viz.scene import FleetScene
 
 
 def _decode(sh: ProcessShell, key: str, payload: bytes) -> tuple[str, object] | None:
@@ -79,7 +81,9 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
     run_dir.mkdir(parents=True, exist_ok=True)
     earlier = mcap_segments(run_dir) if resume else []
     segment = run_dir / (f"run.{len(earlier)}.mcap" if earlier else "run.mcap")
-    sink = Sink(run_dir, segment, scenario.supervisor.disk_reserve_mb)
+    sink = Sink(run_dir, segment, scenario.supervisor.disk_reserve_mb,
+                scene=FleetScene(setup) if scenario.supervisor.record_foxglove else None,
+                attachments=None if earlier else mission_files(scenario))
     sink.describe("dfcoa.run", {"mode": mode.value, "scenario": scenario.name,
                                 "agents": setup.n_agents, "seed": scenario.seed,
                                 "secured": net.secrets is not None})
@@ -91,19 +95,19 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
                 return
             kind, msg = got
             if kind not in Collector.KINDS:
-                sink.write(key, kind, payload)
+                sink.write(key, kind, payload, msg)
                 return
             refused = col.add(kind, msg)
             if refused is not None:
                 sh.drop(kind, refused, f"tick {getattr(msg, 'tick', '?')}")
                 return
-            sink.write(key, kind, payload)  # every valid, plausible message, as received
+            sink.write(key, kind, payload, msg)  # every valid, plausible message, as received
             if kind == "truth" and gap[0]:
                 gap[0] = False
                 event = Event("recorder", "gap", "recorder", "restart", msg.tick,
                               msg.tick * scenario.dt_s, time.time(), "recorder restarted")
                 col.add("event", event)
-                sink.write(keys.events(sh.fleet), "event", messages.encode(event))
+                sink.write(keys.events(sh.fleet), "event", messages.encode(event), event)
 
         sh.subscribe_raw(keys.everything(sh.fleet), on_any)
         sh.leave_with_world()  # the world finished (or died): the mission is over
@@ -136,6 +140,8 @@ def run_recorder(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, ru
     # the figures first: on a full disk they are what the reserve's room is for
     write_outputs(rec, grid, scenario, run_dir, plots=plots and not sink.full,
                   invalid_messages=invalid, insecure=net.secrets is None)
+    if scenario.supervisor.record_foxglove:  # opens run.mcap in Foxglove with a useful view
+        write_atomic(run_dir / "foxglove-layout.json", layout_for(setup))
     try:
         save_recording(rec, run_dir / "arrays.npz")
     except OSError as exc:

@@ -5,6 +5,10 @@ free space is watched, and a write that fails for lack of space is the end of wr
 crash; ``close`` frees the reserve where needed and finishes the MCAP file. A soak's recording
 is split (``rotate``): each segment is a whole MCAP file, readable alone, and the oldest ones
 beyond ``keep`` are deleted (docs/design.md section 12).
+
+With a ``FleetScene`` every message is also written in Foxglove's schemas (docs/design.md
+section 9, "Foxglove"), at its simulated time; the files the run was started from go in as
+attachments, so that the recording alone rebuilds the report.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import time
 from pathlib import Path
 
 from dfcoa_net.rundir.mcap_log import McapLog
+from dfcoa_net.viz.scene import encode
 
 FULL = (errno.ENOSPC, errno.EDQUOT)
 
@@ -23,7 +28,8 @@ FULL = (errno.ENOSPC, errno.EDQUOT)
 class Sink:
     """The MCAP file and the disk it is on: writes until the disk is full, then stops."""
 
-    def __init__(self, run_dir: Path, segment: Path, reserve_mb: float):
+    def __init__(self, run_dir: Path, segment: Path, reserve_mb: float, scene=None,
+                 attachments: dict[str, bytes] | None = None):
         self.lock = threading.Lock()
         self.run_dir, self.closed, self.full = run_dir, False, False
         self.reserve = run_dir / ".disk-reserve"
@@ -33,6 +39,12 @@ class Sink:
         self.log = McapLog(segment)
         self.segment, self.opened_at = segment, time.monotonic()
         self.metadata: dict[str, dict] = {}  # written into every segment
+        self.scene = scene  # a viz.scene.FleetScene, or None: the wire messages only
+        for name, data in (attachments or {}).items():
+            self.log.attach(name, data)
+        if scene is not None:
+            for topic, msg, t_ns in scene.start():
+                self.log.write_encoded(topic, encode(msg), t_ns)
 
     def rotate(self, segment: Path, keep: list[Path] | None = None) -> None:
         """Finish the current segment and go on in ``segment``; delete ``keep``'s overflow
@@ -66,12 +78,20 @@ class Sink:
         with self.lock:
             self.log.metadata(name, values)
 
-    def write(self, key: str, kind: str, payload: bytes) -> None:
+    def write(self, key: str, kind: str, payload: bytes, msg=None) -> None:
+        """One wire message, at the simulated time of ``msg`` (its decoded form) where it has
+        one (else the receive time), and what the scene makes of it."""
         with self.lock:
             if self.closed or self.full:
                 return
+            now_ns = time.time_ns()
             try:
-                self.log.write(key, kind, payload, time.time_ns())
+                if self.scene is None or msg is None:
+                    self.log.write(key, kind, payload, now_ns)
+                    return
+                self.log.write(key, kind, payload, self.scene.log_time_ns(msg), now_ns)
+                for topic, fox, t_ns in self.scene.on(kind, msg):
+                    self.log.write_encoded(topic, encode(fox), t_ns, now_ns)
             except OSError as exc:
                 if exc.errno not in FULL:
                     raise

@@ -2,7 +2,7 @@
 
 One module per group of commands (``runs``: in this process; ``ops``: a networked fleet;
 ``roles``: the processes of a fleet; ``fleetctl``: logs and stop of a running one; ``bench``:
-benchmarks); ``app`` holds what they share.
+benchmarks; ``recordings``: a recording read as Foxglove reads it); ``app`` holds what they share.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from dfcoa_net.cli import (  # noqa: F401 - registers the commands
     bench,
     fleetctl,
     ops,
+    recordings,
     roles,
     runs,
     secrets,

@@ -73,6 +73,10 @@ def up(
         help="Every link of this host over mutual TLS (certificates made for the run).")] = False,
     insecure: InsecureOpt = False,
     zenoh_config: ZenohConfigOpt = None,
+    view: Annotated[bool, typer.Option(
+        help="Also start the live view: a Foxglove WebSocket server on --view-port.")] = False,
+    view_port: Annotated[int, typer.Option(min=1, max=65535, metavar="PORT",
+                                           help="The live view's port.")] = 8765,
 ) -> None:
     """Start router, world, recorder, leader and N agents as separate OS processes, run the
     mission (with its fault schedule), stop them all cleanly and print the Table 5 report."""
@@ -99,7 +103,7 @@ def up(
     try:
         req = resolve_request(sc, grid, run_dir, mode=mode, speed=speed, fleet=fleet,
                               connect=connect, only=only, standby=standby, log=log_config(ctx),
-                              force=force,
+                              force=force, view_port=view_port if view else None,
                               security=security_of(secrets, insecure, zenoh_config, tls))
     except (StartPoseError, PlanningError, ValueError) as exc:
         raise fail(str(exc)) from exc

@@ -208,3 +208,29 @@ def _loopback(endpoint: str) -> bool:
     """tcp/127.0.0.1:7447, tls/localhost:7447, tcp/[::1]:7447: reachable from this host only."""
     host = endpoint.partition("/")[2].rpartition(":")[0].strip("[]")
     return host in ("localhost", "::1") or host.startswith("127.")
+
+
+@app.command()
+def view(ctx: typer.Context, connect: ConnectOpt, scenario: ScenarioOpt = "scenario1",
+         agents: AgentsOpt = None, fleet: FleetOpt = "default", seed: SeedOpt = None,
+         port: Annotated[int, typer.Option(min=0, max=65535, help="The Foxglove WebSocket "
+                                           "server's port (0: any free one).")] = 8765,
+         host: Annotated[str, typer.Option(help="The address the WebSocket server listens "
+                                           "on.")] = "127.0.0.1",
+         until_done: Annotated[bool, typer.Option(
+             help="Stop when the mission is over (default: run until Ctrl-C).")] = False,
+         supervisor: SupervisorOpt = None, lease_s: LeaseOpt = 1.0,
+         secrets: SecretsOpt = None, identity: IdentityOpt = None, insecure: InsecureOpt = False,
+         zenoh_config: ZenohConfigOpt = None) -> None:
+    """The live view: a Foxglove WebSocket server fed from the fleet's topics (map, robots,
+    scans, slots, plan, metrics, events). Open Foxglove, 'Open connection', ws://HOST:PORT."""
+    from dfcoa_net.viewer.process import run_viewer
+
+    sc, grid, net = _setup(ctx, "viewer", 0, scenario, agents, seed, connect, fleet, supervisor,
+                           lease_s, _security(secrets, identity or "viewer", insecure,
+                                              zenoh_config))
+    try:
+        rc = run_viewer(sc, grid, net, host, port, until_done=until_done)
+    except RuntimeError as exc:  # the port is taken, the address is not this host's
+        raise fail(f"--host {host} --port {port}: {exc}") from exc
+    _exit(rc)

@@ -49,13 +49,13 @@ class Grant:
 
 
 def fleet_identities(n_agents: int, routers: list[str] = ()) -> list[Identity]:
-    """Every identity of a fleet: world, both leaders, recorder, supervisor, the agents and
-    one per named router (``router-<name>``)."""
+    """Every identity of a fleet: world, both leaders, recorder, supervisor, the live viewer,
+    the agents and one per named router (``router-<name>``)."""
     if n_agents < 1:
         raise ValueError("a fleet has at least one agent")
     ids = [Identity("world", "world"), Identity("leader", "leader"),
            Identity("leader-standby", "leader"), Identity("recorder", "recorder"),
-           Identity("supervisor", "supervisor")]
+           Identity("supervisor", "supervisor"), Identity("viewer", "viewer")]
     ids += [Identity(f"agent-{i}", "agent", i) for i in range(1, n_agents + 1)]
     ids += [Identity(router_identity(r), "router") for r in routers]
     return ids
@@ -106,6 +106,9 @@ def grants(fleet: str, ident: Identity) -> Grant:
         return Grant(publish=_telemetry(fleet, "recorder"),
                      subscribe=[keys.everything(fleet)],
                      tokens=[keys.alive(fleet, "recorder", "0")], watch=base_watch)
+    if ident.role == "viewer":  # the live view hears the fleet and says nothing
+        return Grant(subscribe=[keys.everything(fleet)],
+                     tokens=[keys.alive(fleet, "viewer", "0")], watch=base_watch)
     if ident.role == "supervisor":  # readiness, the clock for faults, events, status, soak
         return Grant(publish=[keys.events(fleet), keys.telemetry_of_prefix(fleet, "supervisor-")],
                      subscribe=[keys.clock(fleet), keys.vl_state(fleet),

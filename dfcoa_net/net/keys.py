@@ -9,7 +9,7 @@ from __future__ import annotations
 import re
 
 ROOT = "dfcoa"
-ROLES = ("router", "world", "leader", "agent", "recorder", "supervisor")
+ROLES = ("router", "world", "leader", "agent", "recorder", "supervisor", "viewer")
 _FLEET = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 
 

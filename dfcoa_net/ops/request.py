@@ -116,6 +116,7 @@ class RunRequest:
     log: LogConfig = field(default_factory=LogConfig)
     soak: bool = False  # a soak (docs/design.md section 12): segmented, bounded recording
     security: Security = field(default_factory=Security)
+    view_port: int | None = None  # a live view (``dfcoa-net view``) on this port, or none
 
     @property
     def scenario_file(self) -> Path:
@@ -131,7 +132,7 @@ def resolve_request(scenario: Scenario, grid: OccupancyGrid, run_dir: Path, *,
                     connect: str | None = None, only: str | None = None,
                     standby: bool = False, log: LogConfig | None = None,
                     force: bool = False, soak: bool = False,
-                    security: Security | None = None) -> RunRequest:
+                    security: Security | None = None, view_port: int | None = None) -> RunRequest:
     """Validate a run and create its run directory; raises ``StartPoseError``,
     ``PlanningError`` or ``ValueError`` (with a one-line message) before touching the disk.
     ``force``: start a fleet even where this machine's memory looks too small for it."""
@@ -171,7 +172,7 @@ def resolve_request(scenario: Scenario, grid: OccupancyGrid, run_dir: Path, *,
         raise ValueError(f"--out {run_dir}: {exc.strerror}") from exc
     return RunRequest(scenario, run_dir, mode, speed, fleet, connect,
                       sel if only else None, standby, log or LogConfig(), soak,
-                      security or Security())
+                      security or Security(), view_port)
 
 
 def available_memory_mb() -> float | None:

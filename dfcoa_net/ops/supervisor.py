@@ -38,9 +38,9 @@ from dfcoa_net.config import Mode, NetworkConfig
 from dfcoa_net.fleet import warm_kernels
 from dfcoa_net.metrics.verdict import verdict_line
 from dfcoa_net.net import keys
-from dfcoa_net.net.acl import identity_of
 from dfcoa_net.net.gate import Horizon
 from dfcoa_net.net.scaffold import ProcessShell
+from dfcoa_net.ops.commands import role_args
 from dfcoa_net.ops.fault_runner import FaultRunner
 from dfcoa_net.ops.procs import Proc, ProcessGroup, free_port
 from dfcoa_net.ops.request import RunRequest
@@ -129,23 +129,9 @@ class Supervisor:
 
     # ------------------------------------------------------------------ processes
     def args_for(self, name: str, resume: bool) -> list[str]:
-        lease = ["--lease-s", f"{self.net.lease_s:g}"]
-        if name == "router":
-            return ["router", "--listen", self.endpoint, *lease, *self.security.router_args()]
-        common = ["--connect", self.faults.endpoint_for(name), "--fleet", self.req.fleet,
-                  "--scenario", str(self.req.scenario_file), "--mode", self.req.mode.value,
-                  "--supervisor", self.ident, *lease, *self.security.args(identity_of(name))]
-        if name == "recorder":
-            return ["record", *common, "--out", str(self.req.run_dir),
-                    *(["--resume"] if resume else []), *(["--soak"] if self.req.soak else [])]
-        if name.startswith("leader"):
-            return ["leader", *common, *(["--standby"] if resume or name != "leader" else [])]
-        if name == "world":
-            return ["world", *common, "--speed", str(self.req.speed)]
-        ckpt = self.req.run_dir / "checkpoints"
-        ckpt.mkdir(parents=True, exist_ok=True)
-        return ["agent", "--id", name.removeprefix("agent"), *common,
-                "--checkpoint", str(ckpt / f"{name}.json"), *(["--resume"] if resume else [])]
+        endpoint = self.endpoint if name == "router" else self.faults.endpoint_for(name)
+        return role_args(name, self.req, endpoint, self.net.lease_s, self.ident, self.security,
+                         resume)
 
     def start(self, name: str, resume: bool = False) -> Proc:
         # the recorder only listens: it yields the CPU to the tick's critical path
@@ -169,6 +155,10 @@ class Supervisor:
                       "figures cover what was recorded")
             self.failed = True
             return 1
+        if bad.name == "viewer":  # the live view is optional: the mission goes on without it
+            self.echo(f"warning: the live view exited with {bad.popen.returncode}\n{bad.tail()}")
+            bad.faulted = True
+            return None
         # the world is the mission: it is never restarted, its death ends the run
         # a process that ran ``restart_reset_s`` before dying fails for the first time again
         if time.monotonic() - bad.started_at >= self.policy.restart_reset_s:
@@ -268,14 +258,18 @@ class Supervisor:
             self.start("leader-standby")
         for i in sel.agent_ids:
             self.start(f"agent{i}")
+        if self.req.view_port is not None:
+            self.start("viewer")
         self.world = self.start("world") if "world" in sel.roles else None
         self.echo(f"fleet '{self.req.fleet}' via {self.endpoint}: " + ", ".join(
             f"{p.name} (pid {p.popen.pid})" for p in self.group.procs))
+        if self.req.view_port is not None:
+            self.echo(f"live view: open ws://127.0.0.1:{self.req.view_port} in Foxglove")
         return None
 
     def _wait_tokens(self) -> int | None:
         """Every process started here has declared its token, and the world (if here) ticks."""
-        names = [p.name for p in self.group.current() if p.name != "router"]
+        names = [p.name for p in self.group.current() if p.name not in ("router", "viewer")]
         if not self._wait(lambda: all(self.watch.has(*token_of(n)) for n in names) and (
                 self.world is None or self.watch.newest_tick() >= 0
                 or self.world.popen.poll() is not None)):

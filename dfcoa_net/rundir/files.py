@@ -59,6 +59,45 @@ def scenario_toml(scenario: Scenario) -> str:
     return tomli_w.dumps(_drop_none(scenario.model_dump(mode="json")))
 
 
+def mission_files(scenario: Scenario) -> dict[str, bytes]:
+    """The files a run was started from, for its recording (``run.mcap``'s attachments):
+    ``scenario.toml`` and, for a map from a file, that file as ``map/<name>`` (a ROS map:
+    its YAML and its image), with the scenario's map path pointing at it."""
+    files: dict[str, bytes] = {}
+    sc = scenario
+    if scenario.map.source != "shapes" and scenario.map.path:
+        path = Path(scenario.map.path)
+        files[f"map/{path.name}"] = path.read_bytes()
+        if scenario.map.source == "ros":
+            import yaml
+
+            image = Path(str(yaml.safe_load(path.read_text()).get("image", "")))
+            image = image if image.is_absolute() else path.parent / image
+            files[f"map/{image.name}"] = image.read_bytes()
+        sc = scenario.model_copy(update={"map": scenario.map.model_copy(
+            update={"path": f"map/{path.name}"})})
+    return {"scenario.toml": scenario_toml(sc).encode(), **files}
+
+
+def unpack_mission(files: dict[str, bytes], into: Path) -> Path:
+    """Write ``mission_files``' files under ``into``; returns its scenario.toml. A ROS map's
+    YAML is made to name its image by the attached name."""
+    for name, data in files.items():
+        target = into / name
+        if Path(name).is_absolute() or ".." in Path(name).parts:
+            raise ValueError(f"attachment {name!r}: not a file name inside the run directory")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(data)
+    for name in files:
+        if name.startswith("map/") and name.endswith((".yaml", ".yml")):
+            import yaml
+
+            meta = yaml.safe_load((into / name).read_text())
+            meta["image"] = Path(str(meta.get("image", ""))).name
+            (into / name).write_text(yaml.safe_dump(meta))
+    return into / "scenario.toml"
+
+
 def save_recording(rec: Recording, path: Path) -> None:
     """``arrays.npz``: the recording's arrays and, as JSON, everything else."""
     meta = {"scenario_name": rec.scenario_name, "n_agents": rec.n_agents,

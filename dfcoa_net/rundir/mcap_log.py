@@ -2,10 +2,13 @@
 
 Writing: one channel per Zenoh topic, message encoding ``msgpack``, one JSON-Schema schema per
 message kind describing the map's fields, derived from the message's declaration in
-``dfcoa_net.state`` (so the file is decodable with any msgpack library, without this code).
-Records are written unchunked and reach the file whole, every ``flush_every`` messages, so a
-killed recorder leaves a readable prefix and a full disk leaves a file that can still be finished
-(``_Spool``).
+``dfcoa_net.state`` (so the file is decodable with any msgpack library, without this code);
+beside them, the same mission in Foxglove's schemas (``write_encoded``, ``dfcoa_net.viz.scene``)
+and the files it was run from (``attach``: scenario.toml, the map). Log times are simulated
+time, publish times the recorder's Unix time. Records are chunked (``chunk_size_b``) and zstd
+compressed; chunks reach the file whole, so a killed recorder leaves a readable prefix (all but
+its last chunk, at most ``chunk_size_b`` of data) and a full disk leaves a file that can still
+be finished (``_Spool``).
 
 Reading: ``read_messages`` yields (topic, kind, log_time_ns, payload) in file order and stops
 quietly at a truncated tail.
@@ -19,9 +22,9 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import Writer
+from mcap.writer import CompressionType, Writer
 
 from dfcoa_net.net.schema import Array, Bool, Float, Int, OneOf, Ref, Rows, Spec, Text, Word
 from dfcoa_net.net.validate import SCHEMA_VERSION
@@ -129,10 +132,13 @@ class McapLog:
     records up to the last successful flush stay whole, the rest wait in memory, and ``close``
     still finishes the file once there is room (the recorder frees its disk reserve first)."""
 
-    def __init__(self, path: Path, flush_every: int = 200):
+    def __init__(self, path: Path, flush_every: int = 200, chunk_size_b: int = 256 * 1024):
         self.path = Path(path)
         self._fh = _Spool(self.path)
-        self._w = Writer(self._fh, use_chunking=False, use_statistics=True)
+        # 256 KiB chunks: about 3 s of a 4-agent lockstep run in both schemas (measured on
+        # scenario1), the most a killed recorder loses; zstd: a third of the unchunked size
+        self._w = Writer(self._fh, chunk_size=chunk_size_b, compression=CompressionType.ZSTD,
+                         use_chunking=True, use_statistics=True)
         self._w.start(profile="", library="dfcoa-net")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -140,17 +146,41 @@ class McapLog:
         self._flush_every = flush_every
         self._closed = False
 
-    def write(self, topic: str, kind: str, payload: bytes, log_time_ns: int) -> None:
+    def write(self, topic: str, kind: str, payload: bytes, log_time_ns: int,
+              publish_time_ns: int | None = None) -> None:
+        """One wire message (msgpack) on its Zenoh topic."""
         if kind not in self._schemas:
             self._schemas[kind] = self._w.register_schema(f"dfcoa.{kind}", "jsonschema",
                                                           schema_json(kind))
         if topic not in self._channels:
             self._channels[topic] = self._w.register_channel(topic, "msgpack",
                                                              self._schemas[kind])
-        self._w.add_message(self._channels[topic], log_time_ns, payload, log_time_ns)
+        self._add(topic, payload, log_time_ns, publish_time_ns)
+
+    def write_encoded(self, topic: str, enc, log_time_ns: int,
+                      publish_time_ns: int | None = None) -> None:
+        """One message already encoded with its own schema (``viz.scene.Encoded``: a
+        Foxglove protobuf message, or JSON)."""
+        if enc.schema_name not in self._schemas:
+            self._schemas[enc.schema_name] = self._w.register_schema(
+                enc.schema_name, enc.schema_encoding, enc.schema_data)
+        if topic not in self._channels:
+            self._channels[topic] = self._w.register_channel(
+                topic, enc.message_encoding, self._schemas[enc.schema_name])
+        self._add(topic, enc.data, log_time_ns, publish_time_ns)
+
+    def _add(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None):
+        self._w.add_message(self._channels[topic], log_time_ns, data,
+                            log_time_ns if publish_time_ns is None else publish_time_ns)
         self._n += 1
         if self._n % self._flush_every == 0:
             self._fh.flush()
+
+    def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream",
+               log_time_ns: int = 0) -> None:
+        """A file of the run (its scenario.toml, its map) inside the recording."""
+        self._w.add_attachment(log_time_ns, log_time_ns, name, media_type, data)
+        self._fh.flush()
 
     def metadata(self, name: str, values: dict[str, str]) -> None:
         """A named string map (the run's mode, the recorder's drop count, ...)."""
@@ -182,19 +212,25 @@ def _records(path: Path) -> Iterator[object]:
                 return
 
 
+def read_attachments(path: Path) -> dict[str, bytes]:
+    """Every attachment by name (the files the run was started from)."""
+    return {rec.name: bytes(rec.data) for rec in _records(path) if isinstance(rec, Attachment)}
+
+
 def read_metadata(path: Path) -> dict[str, dict[str, str]]:
     """Every metadata record by name (a later record of the same name wins)."""
     return {rec.name: dict(rec.metadata) for rec in _records(path) if isinstance(rec, Metadata)}
 
 
 def read_messages(path: Path) -> Iterator[tuple[str, str, int, bytes]]:
-    """(topic, kind, log_time_ns, payload) in file order; a truncated tail ends the iteration."""
+    """(topic, kind, log_time_ns, payload) of the wire messages (msgpack) in file order; a
+    truncated tail ends the iteration."""
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, int]] = {}
     for rec in _records(path):
         if isinstance(rec, Schema):
             schemas[rec.id] = rec.name.removeprefix("dfcoa.")
-        elif isinstance(rec, Channel):
+        elif isinstance(rec, Channel) and rec.message_encoding == "msgpack":
             channels[rec.id] = (rec.topic, rec.schema_id)
         elif isinstance(rec, Message) and rec.channel_id in channels:
             topic, schema_id = channels[rec.channel_id]

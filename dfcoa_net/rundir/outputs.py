@@ -17,7 +17,13 @@ from dfcoa_net.maps import OccupancyGrid, grid_from_config
 from dfcoa_net.metrics.faults import fault_markdown
 from dfcoa_net.metrics.run import run_metrics
 from dfcoa_net.recording import Recording
-from dfcoa_net.rundir.files import load_recording, save_recording, scenario_toml, write_atomic
+from dfcoa_net.rundir.files import (
+    load_recording,
+    save_recording,
+    scenario_toml,
+    unpack_mission,
+    write_atomic,
+)
 from dfcoa_net.rundir.report import render_markdown
 
 INSECURE_NOTE = ("## Security\n\nThis fleet ran with `--insecure`: no credentials and no "
@@ -77,14 +83,20 @@ def simulate_to_dir(scenario: Scenario, grid: OccupancyGrid, run_dir: Path,
 
 def rebuild_report(run_dir: Path) -> dict:
     """Recompute metrics, report and plots from the run's own files: ``scenario.toml`` and the
-    MCAP recording of a networked run (``run.mcap``, used alone), else ``arrays.npz``."""
+    MCAP recording of a networked run (``run.mcap``, used alone), else ``arrays.npz``. A
+    directory holding only ``run.mcap`` gets its scenario.toml and map back from the
+    recording's attachments first."""
     from dfcoa_net.rundir.collector import mcap_segments, recording_from_mcap
-    from dfcoa_net.rundir.mcap_log import read_metadata
+    from dfcoa_net.rundir.mcap_log import read_attachments, read_metadata
 
     run_dir = Path(run_dir)
     scenario_path = run_dir / "scenario.toml"
     if not run_dir.is_dir():
         raise FileNotFoundError("no such run directory")
+    if not scenario_path.exists() and mcap_segments(run_dir):
+        files = read_attachments(mcap_segments(run_dir)[0])
+        if "scenario.toml" in files:
+            unpack_mission(files, run_dir)
     if not scenario_path.exists():
         raise FileNotFoundError("no scenario.toml in it: not a run directory of dfcoa-net")
     scenario, base = load_scenario(scenario_path)

@@ -16,6 +16,7 @@ import sys
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 from netutil import (
     RouterProc,
     ctrl_c_when,
@@ -31,6 +32,7 @@ from dfcoa_net.metrics.latency import decode, new_histogram
 from dfcoa_net.net import messages
 from dfcoa_net.rundir.files import load_recording, scenario_toml
 from dfcoa_net.rundir.mcap_log import read_messages
+from dfcoa_net.viz import check
 
 TIMEOUT_S = 900
 
@@ -115,12 +117,29 @@ def test_lockstep_up_equals_simulate(scenario, links, tmp_path):
                     "world"]
     # (the decentralisation invariant is asked of the router: test_decentralisation.py)
     assert (tmp_path / "up" / "plots" / "trajectories.png").exists()
-    # the report rebuilds metrics.json from the MCAP recording alone
-    (tmp_path / "up" / "metrics.json").unlink()
-    (tmp_path / "up" / "arrays.npz").unlink()
-    rep = run_cli("report", str(tmp_path / "up"), cwd=tmp_path)
+    # the recording in Foxglove's schemas: every message decodes with the schema in the file,
+    # the map, every robot, its scan and estimate, at simulated time (replays at real pace)
+    channels = {c["topic"]: c for c in check.channels(tmp_path / "up" / "run.mcap")}
+    assert all(c["decoded"] == c["messages"] for c in channels.values())
+    assert channels["/map"]["schema"] == "foxglove.Grid" and channels["/map"]["messages"] == 1
+    for i in range(1, 5):
+        assert channels[f"/ugv{i}/scan"]["schema"] == "foxglove.LaserScan"
+        assert channels[f"/ugv{i}/scan"]["messages"] == a["ticks"]
+        assert channels[f"/ugv{i}/estimate"]["messages"] == a["ticks"]
+    assert channels["/metrics"]["messages"] == channels["/fleet"]["messages"] == a["ticks"]
+    with open(tmp_path / "up" / "run.mcap", "rb") as fh:
+        stats = make_reader(fh).get_summary().statistics
+    assert stats.message_end_time == pytest.approx((a["ticks"] - 1) * 0.1e9, abs=0.15e9)
+    drawn = check.snapshot(tmp_path / "up" / "run.mcap", 30.0, tmp_path / "snap.png")
+    assert drawn["robots"] == drawn["scans"] == drawn["slots"] == 4 and drawn["scan_points"]
+    # the report rebuilds metrics.json from the MCAP recording alone: a directory holding
+    # nothing else gets back its scenario and its figures
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    (tmp_path / "up" / "run.mcap").rename(alone / "run.mcap")
+    rep = run_cli("report", str(alone), cwd=tmp_path)
     assert rep.returncode == 0, rep.stderr[-2000:]
-    again = json.loads((tmp_path / "up" / "metrics.json").read_text())
+    again = json.loads((alone / "metrics.json").read_text())
     assert again == a
 
 
