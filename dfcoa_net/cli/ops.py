@@ -83,6 +83,7 @@ def up(
     from dfcoa_net.fleet import StartPoseError
     from dfcoa_net.leader.core import PlanningError
     from dfcoa_net.ops.faults import FaultSpecError, parse_fault, with_faults
+    from dfcoa_net.ops.progress import UpProgress
     from dfcoa_net.ops.request import resolve_request
     from dfcoa_net.ops.supervisor import run_fleet
     from dfcoa_net.rundir.files import default_run_dir
@@ -107,7 +108,9 @@ def up(
                               security=security_of(secrets, insecure, zenoh_config, tls))
     except (StartPoseError, PlanningError, ValueError) as exc:
         raise fail(str(exc)) from exc
-    res = run_fleet(req, echo=lambda m: console.print(m, highlight=False, markup=False))
+    with UpProgress(sc.n_ticks, sc.dt_s, console) as progress:
+        res = run_fleet(req, echo=lambda m: console.print(m, highlight=False, markup=False),
+                        on_poll=progress)
     metrics_file = run_dir / "metrics.json"
     if metrics_file.exists():
         console.print(console_table(json.loads(metrics_file.read_text())))

@@ -356,6 +356,8 @@ class Supervisor:
         while not pred():
             if time.monotonic() > end or self._check() is not None:
                 return False
+            if self.on_poll is not None:
+                self.on_poll(self)
             time.sleep(step_s)
         return True
 
