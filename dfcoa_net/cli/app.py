@@ -120,21 +120,27 @@ def fleet_overrides(agents: int | None = None, seed: int | None = None,
     return out
 
 
-ConnectOpt = Annotated[list[str], typer.Option(help="This host's router endpoint, e.g. "
-                                               "tcp/127.0.0.1:7447 (repeatable).")]
-FleetOpt = Annotated[str, typer.Option(help="Fleet name: several runs can share routers.")]
-ScenarioOpt = Annotated[str, typer.Option(help="Bundled scenario name or TOML file.")]
-AgentsOpt = Annotated[int | None, typer.Option(min=1, max=256, help="Number of UGVs.")]
-SeedOpt = Annotated[int | None, typer.Option(min=0, help="Seed (default: the file's).")]
+ConnectOpt = Annotated[list[str], typer.Option(
+    metavar="ENDPOINT", help="This host's router endpoint, e.g. tcp/127.0.0.1:7447 (repeatable).")]
+FleetOpt = Annotated[str, typer.Option(
+    metavar="NAME", help="Fleet name: several runs can share routers.")]
+ScenarioOpt = Annotated[str, typer.Option(
+    metavar="SCENARIO", help="Bundled scenario name or TOML file.")]
+AgentsOpt = Annotated[int | None, typer.Option(min=1, max=256, metavar="N",
+                                               help="Number of UGVs.")]
+SeedOpt = Annotated[int | None, typer.Option(min=0, metavar="N",
+                                             help="Seed (default: the file's).")]
 ModeOpt = Annotated[Mode, typer.Option(help="lockstep (deterministic) or realtime.")]
-SpeedOpt = Annotated[float, typer.Option(min=0.01, max=1000, help="Realtime speed-up.")]
+SpeedOpt = Annotated[float, typer.Option(min=0.01, max=1000, metavar="X",
+                                         help="Realtime speed-up.")]
 SecretsOpt = Annotated[Path | None, typer.Option(
-    help="The fleet's secrets directory (dfcoa-net secrets init): credentials, access "
-    "control, certificates.")]
+    metavar="DIR", help="The fleet's secrets directory (dfcoa-net secrets init): credentials, "
+    "access control, certificates.")]
 InsecureOpt = Annotated[bool, typer.Option(
     help="No credentials and no access control: any process that reaches the router can "
     "read and write every topic.")]
 ZenohConfigOpt = Annotated[Path | None, typer.Option(
+    metavar="FILE",
     help="A Zenoh configuration file (JSON5) whose settings go over the generated ones.")]
 
 

@@ -51,14 +51,17 @@ def up(
     mode: ModeOpt = Mode.lockstep,
     speed: SpeedOpt = 1.0,
     seed: SeedOpt = None,
-    out: Annotated[Path | None,
-                   typer.Option(help="Run directory (default runs/<utc>-<scenario>).")] = None,
+    out: Annotated[Path | None, typer.Option(
+        metavar="DIR", help="Run directory (default runs/<utc>-<scenario>).")] = None,
     fleet: FleetOpt = "default",
     connect: Annotated[str | None, typer.Option(
+        metavar="ENDPOINT",
         help="Use this router (e.g. another host's) instead of starting one.")] = None,
     only: Annotated[str | None, typer.Option(
+        metavar="ROLES",
         help="Start only these: world, leader, recorder, agents[:3,4 or 1-4].")] = None,
     fault: Annotated[list[str] | None, typer.Option(
+        metavar="FAULT",
         help="A fault, in simulated seconds (repeatable; added to the scenario file's faults): "
         "kill:agent2@30s, kill:leader@30s, freeze:agent1@20s+5s, restart:agent3@40s+3s, "
         "delay:agent1=200ms~50ms@10s-60s (each direction of its link), "
