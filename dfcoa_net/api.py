@@ -9,6 +9,7 @@ three calls.
     res.series["e_c"]                      # FCE per tick, beside res.series["t_s"]
     res.dataframe()                        # the same, as a pandas DataFrame (pandas needed)
     res.plot("plots")                      # trajectories, velocities, errors, metrics
+    res.gif("run.gif")                     # an animation of the run (GifOptions to tune)
     net = dn.up(sc, out="runs/net")        # the networked fleet, as ``dfcoa-net up``
 
 Errors are the command line's: ``ConfigError``, ``MapError``, ``StartPoseError``,
@@ -72,7 +73,16 @@ class RunResult:
         """The run's plots into ``out_dir``; returns their paths."""
         from dfcoa_net.rundir.plots import write_plots
 
-        return write_plots(self.recording, self.grid, self.series, Path(out_dir))
+        return write_plots(self.recording, self.grid, self.series, Path(out_dir),
+                           self.scenario)
+
+    def gif(self, path: str | Path, options=None):
+        """An animation of the run into the GIF ``path`` (``dfcoa-net simulate --gif``);
+        ``options``: a ``dfcoa_net.rundir.animate.GifOptions``. Returns its ``GifInfo``."""
+        from dfcoa_net.rundir.animate import render_gif
+
+        return render_gif(self.recording, self.grid, Path(path),
+                          self.scenario.robot.body_radius_m, options)
 
 
 def load_scenario(name_or_path: str | Path = "scenario1", *, agents: int | None = None,

@@ -90,6 +90,7 @@ def up(
     from dfcoa_net.ops.request import resolve_request
     from dfcoa_net.ops.supervisor import run_fleet
     from dfcoa_net.rundir.files import default_run_dir
+    from dfcoa_net.rundir.outputs import recorded_notes
     from dfcoa_net.rundir.report import console_table
 
     setup_logging(log_config(ctx), "supervisor", 0)
@@ -116,7 +117,8 @@ def up(
                         on_poll=progress)
     metrics_file = run_dir / "metrics.json"
     if metrics_file.exists():
-        console.print(console_table(json.loads(metrics_file.read_text())))
+        console.print(console_table(json.loads(metrics_file.read_text()),
+                                    recorded_notes(run_dir)))
     if run_dir.exists():
         console.print(f"run directory: {run_dir}", highlight=False)
     raise typer.Exit(res.rc)

@@ -28,22 +28,20 @@ from dfcoa_net.maps import MapError
 @app.command()
 def scenarios() -> None:
     """List the bundled scenarios."""
-    from rich.table import Table
-
     from dfcoa_net.loader import bundled_scenarios, load_scenario
+    from dfcoa_net.tables import rich_table
 
-    t = Table(title="bundled scenarios (dfcoa-net simulate NAME, dfcoa-net up NAME)")
-    for col in ("name", "UGVs", "map", "start -> goal", "description"):
-        t.add_column(col, overflow="fold")
+    rows = []
     for name, path in bundled_scenarios().items():
         sc, _ = load_scenario(path)
         m = sc.map
         where = (f"{m.width_m:g} x {m.height_m:g} m" if m.source == "shapes" else
                  f"{m.source}: {Path(m.path or '').name}")
-        t.add_row(name, str(sc.formation.n_agents), where,
-                  f"({sc.start[0]:g}, {sc.start[1]:g}) -> ({sc.goal[0]:g}, {sc.goal[1]:g})",
-                  sc.description)
-    console.print(t)
+        rows.append((name, str(sc.formation.n_agents), where,
+                     f"({sc.start[0]:g}, {sc.start[1]:g}) -> ({sc.goal[0]:g}, {sc.goal[1]:g})",
+                     sc.description))
+    console.print(rich_table("bundled scenarios (dfcoa-net simulate NAME, dfcoa-net up NAME)",
+                             ("name", "UGVs", "map", "start -> goal", "description"), rows))
 
 
 @app.command()
@@ -95,14 +93,30 @@ def simulate(
         help="Formation law: corrected (default), or paper: as the paper prints it, each robot "
         "d behind its slot (docs/design.md section 6).")] = None,
     plots: Annotated[bool, typer.Option(help="Write plots/*.png.")] = True,
+    gif: Annotated[Path | None, typer.Option(
+        help="Also write an animation of the run to this GIF: the map, the VL's plan and pose, "
+        "the formation's slots, each UGV's body, heading and trail.")] = None,
+    gif_fps: Annotated[float, typer.Option(
+        help="GIF frames per simulated second (at most one per tick).")] = 5.0,
+    gif_speed: Annotated[float, typer.Option(
+        help="GIF playback speed over simulated time (4: a 90 s run plays in 22.5 s).")] = 4.0,
+    gif_width: Annotated[int, typer.Option(help="GIF width in pixels.")] = 600,
 ) -> None:
     """Run a scenario in one process (the reference engine) and write a run directory."""
     from dfcoa_net.fleet import StartPoseError
     from dfcoa_net.leader.core import PlanningError
+    from dfcoa_net.rundir.animate import GifOptions
     from dfcoa_net.rundir.files import default_run_dir
-    from dfcoa_net.rundir.outputs import simulate_to_dir
+    from dfcoa_net.rundir.outputs import recorded_notes, simulate_to_dir
     from dfcoa_net.rundir.report import console_table
 
+    try:  # bad GIF options fail before the run, as any bad input does
+        gif_options = GifOptions(fps=gif_fps, speed=gif_speed, width_px=gif_width)
+    except ValueError as exc:
+        raise fail(f"--gif: {exc}") from exc
+    if gif is not None and (gif.is_dir() or not gif.parent.is_dir()):
+        raise fail(f"--gif: {gif}: " + ("is a directory" if gif.is_dir() else
+                                        f"no such directory {gif.parent}"))
     sc, grid = load(scenario, fleet_overrides(agents, seed, shape, vfh_profile, law))
     if sc.faults:
         err_console.print(f"note: {len(sc.faults)} [[faults]] in {scenario} are not executed: "
@@ -113,8 +127,13 @@ def simulate(
         metrics = simulate_to_dir(sc, grid, run_dir, plots=plots, console=console)
     except (StartPoseError, PlanningError) as exc:
         raise fail(str(exc)) from exc
-    console.print(console_table(metrics))
+    info = None if gif is None else _write_gif(run_dir, sc, grid, gif, gif_options)
+    console.print(console_table(metrics, recorded_notes(run_dir)))
     console.print(f"run directory: {run_dir}", highlight=False)
+    if info is not None:
+        console.print(f"gif: {info.path} ({info.frames} frames, {info.width_px}x"
+                      f"{info.height_px} px, {info.bytes / 1e6:.1f} MB, plays "
+                      f"{info.duration_s:.1f} s)", highlight=False, soft_wrap=True)
     if metrics.get("interrupted"):
         err_console.print(f"interrupted at t = {metrics['ticks'] * sc.dt_s:.1f} s; the figures "
                           "cover the part that ran")
@@ -123,17 +142,33 @@ def simulate(
         raise typer.Exit(1)
 
 
+def _write_gif(run_dir: Path, sc, grid, path: Path, options):
+    """The run's animation into ``path``, with a progress bar; its ``GifInfo``."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from dfcoa_net.rundir.animate import render_gif
+    from dfcoa_net.rundir.files import load_recording
+
+    rec = load_recording(run_dir / "arrays.npz")
+    with Progress(TextColumn("[bold]gif[/bold] frames"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), console=console) as bar:
+        task = bar.add_task("gif", total=None)
+        return render_gif(rec, grid, path, sc.robot.body_radius_m, options,
+                          progress=lambda done, total: bar.update(task, completed=done,
+                                                                  total=total))
+
+
 @app.command()
 def report(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> None:
     """Rebuild metrics.json, report.md and plots/ of a run directory from its recording."""
-    from dfcoa_net.rundir.outputs import rebuild_report
+    from dfcoa_net.rundir.outputs import rebuild_report, recorded_notes
     from dfcoa_net.rundir.report import console_table
 
     try:
         metrics = rebuild_report(run_dir)
     except FileNotFoundError as exc:
         raise fail(f"{run_dir}: {exc}") from exc
-    console.print(console_table(metrics))
+    console.print(console_table(metrics, recorded_notes(run_dir)))
 
 
 def _xy(text: str, what: str) -> tuple[float, float]:

@@ -24,7 +24,7 @@ from dfcoa_net.rundir.files import (
     unpack_mission,
     write_atomic,
 )
-from dfcoa_net.rundir.report import render_markdown
+from dfcoa_net.rundir.report import RunNotes, render_markdown, run_notes
 
 INSECURE_NOTE = ("## Security\n\nThis fleet ran with `--insecure`: no credentials and no "
                  "access control; any process that reached its router could read and write "
@@ -39,12 +39,30 @@ def write_outputs(rec: Recording, grid: OccupancyGrid, scenario: Scenario, run_d
     write_atomic(run_dir / "metrics.json", json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     extra = [fault_markdown(metrics["faults"])] if metrics.get("faults") else []
     write_atomic(run_dir / "report.md", render_markdown(
-        metrics, extra + [INSECURE_NOTE] if insecure else extra or None))
+        metrics, extra + [INSECURE_NOTE] if insecure else extra or None,
+        run_notes(scenario, series)))
     if plots:
         from dfcoa_net.rundir.plots import write_plots  # matplotlib: only when drawing
 
-        write_plots(rec, grid, series, run_dir / "plots")
+        write_plots(rec, grid, series, run_dir / "plots", scenario)
     return metrics
+
+
+def recorded_notes(run_dir: Path) -> RunNotes:
+    """The footnotes' figures of a run directory (for the console table after a run), from
+    its ``scenario.toml`` and ``arrays.npz``; what is missing is left unknown."""
+    from dfcoa_net.metrics.core import metric_series
+    from dfcoa_net.metrics.run import run_arrays
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "scenario.toml").exists():
+        return RunNotes()
+    scenario, base = load_scenario(run_dir / "scenario.toml")
+    if not (run_dir / "arrays.npz").exists():
+        return RunNotes(body_radius_m=scenario.robot.body_radius_m)
+    rec = load_recording(run_dir / "arrays.npz")
+    grid = grid_from_config(scenario.map, base)
+    return run_notes(scenario, metric_series(run_arrays(rec), scenario.metrics, grid))
 
 
 def simulate_to_dir(scenario: Scenario, grid: OccupancyGrid, run_dir: Path,
