@@ -23,6 +23,7 @@ message.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass
@@ -74,17 +75,17 @@ _METRICS_SCHEMA_BYTES = json.dumps(METRICS_SCHEMA, sort_keys=True).encode()
 
 
 def robot_colour(i: int, n: int) -> tuple[float, float, float]:
-    """Agent ``i``'s colour (0-based) of ``n``: hues spread evenly, lightness alternating, so
-    neighbours in the list differ and 32 robots stay apart."""
-    h = (i * 0.618034) % 1.0 if n > 12 else i / max(n, 1)
-    light = 0.45 if i % 2 else 0.6
-    return _hls(h, light, 0.85)
+    """Agent ``i``'s colour (0-based) of ``n``: the plots' own (``rundir.plotstyle``), so that a
+    robot has one colour in Foxglove, in plots/ and in the GIF."""
+    palette = _palette()
+    return tuple(float(c) for c in palette[i % len(palette)][:3])
 
 
-def _hls(h: float, light: float, sat: float) -> tuple[float, float, float]:
-    import colorsys
+@functools.cache
+def _palette():
+    from dfcoa_net.rundir.plotstyle import robot_palette
 
-    return colorsys.hls_to_rgb(h, light, sat)
+    return robot_palette()
 
 
 def _ts(t_s: float) -> fm.Timestamp:
