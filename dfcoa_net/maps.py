@@ -231,16 +231,26 @@ def load_movingai_blocked(path: str | Path, max_cells: int = 16_000_000) -> np.n
 def load_movingai_scen(path: str | Path) -> list[dict]:
     """Rows of a ``.scen`` file: map, width, height, start (x, y), goal (x, y), optimal length."""
     p = Path(path)
+    try:
+        lines = p.read_text().splitlines()
+    except OSError as exc:
+        raise MapError(f"{p}: cannot read ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise MapError(f"{p}: not a MovingAI .scen text file (not UTF-8)") from exc
     rows = []
-    for line in p.read_text().splitlines()[1:]:
-        f = line.split("\t")
+    for n, line in enumerate(lines[1:], start=2):
+        f = line.split("\t") if "\t" in line else line.split()
         if len(f) < 9:
             continue
-        rows.append({
-            "bucket": int(f[0]), "map": f[1], "width": int(f[2]), "height": int(f[3]),
-            "start": (int(f[4]), int(f[5])), "goal": (int(f[6]), int(f[7])),
-            "optimal_length": float(f[8]),
-        })
+        try:
+            rows.append({
+                "bucket": int(f[0]), "map": f[1], "width": int(f[2]), "height": int(f[3]),
+                "start": (int(f[4]), int(f[5])), "goal": (int(f[6]), int(f[7])),
+                "optimal_length": float(f[8]),
+            })
+        except ValueError as exc:
+            raise MapError(f"{p}:{n}: expected 'bucket map width height start_x start_y goal_x "
+                           f"goal_y optimal_length', got {line.strip()!r}") from exc
     return rows
 
 

@@ -120,12 +120,19 @@ def _world_tick_row(grid: OccupancyGrid, robot: RobotConfig, lidar: LidarConfig,
                 mean_ms=mean, p90_ms=p90, baseline_ms=None, speedup_x=None)
 
 
-def format_lidar_bench(rows: list[dict]) -> str:
-    head = "| case | robots | beams | samples | mean (ms) | p90 (ms) | baseline (ms) | speed-up |"
-    lines = [head, "|" + "---|" * 8]
+def lidar_table(rows: list[dict]):
+    from dfcoa_net.tables import TextTable, align_figures
+
+    cells = []
     for r in rows:
         base = "-" if r["baseline_ms"] is None else f"{r['baseline_ms']:.1f}"
         ratio = "-" if r["speedup_x"] is None else f"{r['speedup_x']:.0f}x"
-        lines.append(f"| {r['case']} | {r['robots']} | {r['beams']} | {r['samples']} | "
-                     f"{r['mean_ms']:.2f} | {r['p90_ms']:.2f} | {base} | {ratio} |")
-    return "\n".join(lines)
+        cells.append((r["case"], str(r["robots"]), str(r["beams"]), str(r["samples"]),
+                      f"{r['mean_ms']:.2f}", f"{r['p90_ms']:.2f}", base, ratio))
+    return TextTable(("case", "robots", "beams", "samples", "mean (ms)", "p90 (ms)",
+                      "baseline (ms)", "speed-up"), cells,
+                     align=align_figures(8))
+
+
+def format_lidar_bench(rows: list[dict]) -> str:
+    return lidar_table(rows).markdown()

@@ -147,9 +147,35 @@ _COLUMNS = (  # (header, row key, format)
 )
 
 
+def mcl_table(rows: list[dict]):
+    from dfcoa_net.tables import TextTable
+
+    return TextTable(tuple(h for h, _, _ in _COLUMNS),
+                     [tuple(f.format(r[k]) for _, k, f in _COLUMNS) for r in rows],
+                     align="llrrrrrrrr")
+
+
+def mcl_tables(rows: list[dict]) -> list:
+    """The figures of ``mcl_table`` as two tables narrow enough for a terminal: the whole
+    update, and the likelihood against its baseline."""
+    from dfcoa_net.tables import TextTable
+
+    fmt = {k: f for _, k, f in _COLUMNS}
+
+    def cells(keys):
+        return [tuple(fmt[k].format(r[k]) for k in keys) for r in rows]
+
+    return [
+        TextTable(("particles", "count", "beams", "updates", "mean", "p90"), cells(
+            ("n_particles", "mode", "n_beams", "updates", "step_mean_ms", "step_p90_ms")),
+            title="MCL update, ms", align="llrrrr"),
+        TextTable(("particles", "mean", "p90", "naive loop", "speed-up"), cells(
+            ("n_particles", "likelihood_mean_ms", "likelihood_p90_ms",
+             "baseline_likelihood_ms", "speedup_x")),
+            title="likelihood of every particle, ms (baseline: a per-particle Python loop)",
+            align="lrrrr"),
+    ]
+
+
 def format_mcl_bench(rows: list[dict]) -> str:
-    lines = ["| " + " | ".join(h for h, _, _ in _COLUMNS) + " |",
-             "|" + "---|" * len(_COLUMNS)]
-    for r in rows:
-        lines.append("| " + " | ".join(f.format(r[k]) for _, k, f in _COLUMNS) + " |")
-    return "\n".join(lines)
+    return mcl_table(rows).markdown()

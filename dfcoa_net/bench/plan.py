@@ -1,8 +1,9 @@
 """Planner benchmark: improved vs classic A* vs pyastar2d (docs/design.md section 5; paper
 Eq. 12-13).
 
-Owns ``run_plan_bench`` (measure) and ``format_plan_bench`` (Markdown table);
-``dfcoa-net bench plan`` runs it.
+Owns ``run_plan_bench`` (measure), ``format_plan_bench`` (one Markdown table, for the docs) and
+``plan_tables`` (the same figures as four narrower tables, for a terminal);
+``dfcoa-net bench plan`` runs it. The MovingAI maps are found by ``dfcoa_net.bench.data``.
 Every planner runs in the same process on the same queries, interleaved, each query repeated
 and the fastest repeat kept, so machine noise hits all of them alike. Per-map work (padding,
 move mask, the o(n) field, pyastar2d's weight array) is done before timing; the o(n)
@@ -19,6 +20,7 @@ The paper claims about 0.65x nodes and 0.73x time for improved vs classic A*; me
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Iterable, Sequence
@@ -28,17 +30,10 @@ from pathlib import Path
 import numpy as np
 
 from ..config import PlannerConfig
-from ..maps import OccupancyGrid, load_movingai_blocked, load_movingai_scen
+from ..maps import MapError, OccupancyGrid, load_movingai_blocked, load_movingai_scen
 from ..planning import GridPlanner, WorldPlanner, path_length, snap_to_free, warmup
-
-
-def default_data_dir() -> Path:
-    """``shared/data/movingai`` beside the repository (where CI and a checkout lay it)."""
-    repo = Path(__file__).resolve().parents[2]
-    for cand in (repo.parent / "shared", repo.parent.parent / "shared"):
-        if (cand / "data" / "movingai").is_dir():
-            return cand / "data" / "movingai"
-    raise FileNotFoundError("no shared/data/movingai beside the repository: pass --data-dir")
+from ..tables import TextTable, align_figures
+from .data import DataError, find_scen, movingai_maps, resolve_data, scen_candidates
 
 
 @dataclass(frozen=True)
@@ -77,17 +72,39 @@ def _improved_params(cfg: PlannerConfig) -> dict:
     }
 
 
-def _movingai_cases(maps: Iterable[str | Path], rows_per_map: int) -> list[tuple]:
+def _movingai_case(m: Path, scen: Path, rows_per_map: int) -> tuple:
+    rows = load_movingai_scen(scen)
+    if not rows:
+        raise DataError(f"{scen}: no scenario rows (after its 'version' line)")
+    blocked = load_movingai_blocked(m)
+    idx = np.unique(np.linspace(0, len(rows) - 1, min(rows_per_map, len(rows))).round())
+    picked = [rows[int(i)] for i in idx]
+    h, w = blocked.shape
+    for r in picked:
+        for (x, y) in (r["start"], r["goal"]):
+            inside = 0 <= x < w and 0 <= y < h
+            if not inside or blocked[y, x]:
+                raise MapError(f"{scen}: a row of bucket {r['bucket']}: cell ({x}, {y}) is "
+                               f"{'blocked on' if inside else 'outside'} {m.name} "
+                               f"({w} x {h} cells)")
+    return (m.stem, "movingai", blocked, 1.0, [(r["start"], r["goal"]) for r in picked],
+            [r["optimal_length"] for r in picked])
+
+
+def _movingai_cases(maps: Iterable[str | Path | tuple[Path, Path]],
+                    rows_per_map: int) -> list[tuple]:
+    """``maps``: ``.map`` paths (their scenario file found by ``find_scen``) or (map,
+    scenario file) pairs."""
     cases = []
-    for m in maps:
-        m = Path(m)
-        scen = m.with_name(f"{m.stem}-random-1.scen")
-        rows = load_movingai_scen(scen)
-        idx = np.unique(np.linspace(0, len(rows) - 1, min(rows_per_map, len(rows))).round())
-        picked = [rows[int(i)] for i in idx]
-        cases.append((m.stem, "movingai", load_movingai_blocked(m), 1.0,
-                      [(r["start"], r["goal"]) for r in picked],
-                      [r["optimal_length"] for r in picked]))
+    for item in maps:
+        if isinstance(item, tuple):
+            m, scen = Path(item[0]), Path(item[1])
+        else:
+            m, scen = Path(item), find_scen(Path(item))
+            if scen is None:
+                names = ", ".join(p.name for p in scen_candidates(m))
+                raise DataError(f"{m}: no scenario file (looked for {names})")
+        cases.append(_movingai_case(m, scen, rows_per_map))
     return cases
 
 
@@ -102,7 +119,8 @@ def _scenario_case(case: BenchCase) -> tuple:
     return (case.name, "scenario", g.blocked, g.resolution_m, queries, [])
 
 
-def _pyastar():
+def pyastar_module():
+    """The ``pyastar2d`` module, or None when it is not installed (the bench extra)."""
     try:
         import pyastar2d
     except ImportError:
@@ -111,7 +129,7 @@ def _pyastar():
 
 
 def run_plan_bench(
-    maps: Iterable[str | Path] | None = None,
+    maps: Iterable[str | Path | tuple[Path, Path]] | None = None,
     rows_per_map: int = 50,
     scenarios: Sequence[BenchCase] = (),
     planner: PlannerConfig | None = None,
@@ -120,13 +138,13 @@ def run_plan_bench(
     data_dir: str | Path | None = None,
 ) -> list[dict]:
     """One row per map: means over its queries. ``maps`` defaults to every ``*.map`` with a
-    ``-random-1.scen`` in ``data_dir``; ``planner`` defaults to ``PlannerConfig()``."""
+    scenario file in ``data_dir`` (a folder or one ``.map``; default: ``resolve_data``'s
+    search); ``planner`` defaults to ``PlannerConfig()``."""
     cfg = planner or PlannerConfig()
     if maps is None:
-        maps = sorted(p for p in Path(data_dir or default_data_dir()).glob("*.map")
-                      if p.with_name(f"{p.stem}-random-1.scen").exists())
+        maps = movingai_maps(resolve_data(data_dir))
     cases = _movingai_cases(maps, rows_per_map) + [_scenario_case(c) for c in scenarios]
-    pyastar2d = _pyastar() if use_pyastar else None
+    pyastar2d = pyastar_module() if use_pyastar else None
     warmup()
     out = []
     for name, kind, blocked, res, queries, optimal in cases:
@@ -208,12 +226,15 @@ def format_plan_bench(rows: list[dict]) -> str:
     sep = "|" + "|".join("---" for _ in _COLUMNS) + "|"
     lines = [head, sep]
     for r in rows:
-        cells = []
-        for key, _, fmt in _COLUMNS:
-            v = r.get(key)
-            cells.append("–" if v is None or (isinstance(v, float) and math.isnan(v))
-                         else fmt.format(v))
-        lines.append("| " + " | ".join(cells) + " |")
+        lines.append("| " + " | ".join(_cell(r, key, fmt) for key, _, fmt in _COLUMNS) + " |")
+    summary = _summary(rows)
+    if summary:
+        lines += ["", summary]
+    return "\n".join(lines)
+
+
+def _summary(rows: list[dict]) -> str | None:
+    """The mean-of-ratios line, or None without any ratio."""
     summary = []
     for key, label in (("nodes_ratio", "nodes i/c"), ("time_ratio", "time i/c"),
                        ("len_ratio", "len i/c"),
@@ -221,10 +242,48 @@ def format_plan_bench(rows: list[dict]) -> str:
         vals = [r[key] for r in rows if key in r]
         if vals:
             summary.append(f"{label} {np.mean(vals):.3f}")
+    if not summary:
+        return None
+    setting = sorted({(r["alpha"], r["weight_from"]) for r in rows if "weight_from" in r})
+    where = "; ".join(f"improved α={a:g}, r from {w}" for a, w in setting)
+    return ("Mean over maps: " + ", ".join(summary) + " (paper: nodes 0.65, time 0.73)"
+            + (f" [{where}]" if where else ""))
+
+
+def _cell(r: dict, key: str, fmt: str) -> str:
+    v = r.get(key)
+    return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else fmt.format(v)
+
+
+# the terminal's tables: (title, ((row key, header), ...)); formats are those of _COLUMNS
+_GROUPS = (
+    ("nodes expanded per plan", (("map", "map"), ("size", "size"), ("plans", "plans"),
+                                 ("classic_nodes", "classic"), ("improved_nodes", "improved"),
+                                 ("nodes_ratio", "i/c"), ("field_ms", "o(n) ms"))),
+    ("time per plan, µs", (("map", "map"), ("classic_us", "classic"),
+                           ("improved_us", "improved"), ("pyastar_us", "pyastar2d"),
+                           ("time_ratio", "i/c"), ("improved_vs_pyastar_time", "i/pyastar2d"))),
+    ("path length, cells", (("map", "map"), ("classic_len", "classic"),
+                            ("improved_len", "improved"), ("pyastar_len", "pyastar2d"),
+                            ("len_ratio", "i/c"), ("classic_opt_err", "classic opt err"))),
+    ("min clearance along the path, cells", (
+        ("map", "map"), ("classic_clear", "classic"), ("improved_clear", "improved"),
+        ("pyastar_clear", "pyastar2d"))),
+)
+
+
+def plan_tables(rows: list[dict]) -> list[TextTable]:
+    """The figures of ``format_plan_bench`` as four tables narrow enough for a terminal
+    (nodes, time, length, clearance); a column no row has (pyastar2d not run) is left out,
+    the last table's caption is the mean-of-ratios line."""
+    fmts = {key: fmt for key, _, fmt in _COLUMNS}
+    out = []
+    for title, cols in _GROUPS:
+        cols = [(k, h) for k, h in cols if k == "map" or any(k in r for r in rows)]
+        out.append(TextTable(tuple(h for _, h in cols), [
+            tuple(_cell(r, k, fmts[k]) for k, _ in cols) for r in rows], title=title,
+            align=align_figures(len(cols))))
+    summary = _summary(rows)
     if summary:
-        lines.append("")
-        setting = sorted({(r["alpha"], r["weight_from"]) for r in rows if "weight_from" in r})
-        where = "; ".join(f"improved α={a:g}, r from {w}" for a, w in setting)
-        lines.append("Mean over maps: " + ", ".join(summary) + " (paper: nodes 0.65, time 0.73)"
-                     + (f" [{where}]" if where else ""))
-    return "\n".join(lines)
+        out[-1] = dataclasses.replace(out[-1], caption=summary)
+    return out

@@ -39,15 +39,20 @@ def run_tick_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float = 90.0)
             "dt_ms": scenario.dt_s * 1e3}
 
 
-def format_tick_bench(r: dict) -> str:
-    lines = [f"In-process tick, {r['agents']} UGVs, {r['ticks']} ticks "
-             f"({r['sim_s']:.0f} s of sim); set-up {r['build_s']:.2f} s", "",
-             "| part | mean ms | p90 ms |", "|---|---:|---:|"]
-    for k, (mean, p90) in r["parts_ms"].items():
-        lines.append(f"| {k} | {mean:.3f} | {p90:.3f} |")
+def tick_table(r: dict):
+    from dfcoa_net.tables import TextTable
+
     rt = r["sim_s"] / r["run_s"]
-    lines += ["", f"whole run: {r['run_s']:.2f} s wall for {r['sim_s']:.0f} s sim = "
-              f"{rt:.1f}x real time (baseline: real time, dt = {r['dt_ms']:.0f} ms per tick); "
-              f"goal 90 s in <= 15 s (6x): {'met' if rt >= 6 else 'NOT met'} "
-              f"({r['run_s'] * 90 / r['sim_s']:.2f} s per 90 s)"]
-    return "\n".join(lines)
+    return TextTable(
+        ("part", "mean ms", "p90 ms"),
+        [(k, f"{mean:.3f}", f"{p90:.3f}") for k, (mean, p90) in r["parts_ms"].items()],
+        title=f"In-process tick, {r['agents']} UGVs, {r['ticks']} ticks "
+              f"({r['sim_s']:.0f} s of sim); set-up {r['build_s']:.2f} s",
+        caption=f"whole run: {r['run_s']:.2f} s wall for {r['sim_s']:.0f} s sim = "
+                f"{rt:.1f}x real time (baseline: real time, dt = {r['dt_ms']:.0f} ms per "
+                f"tick); goal 90 s in <= 15 s (6x): {'met' if rt >= 6 else 'NOT met'} "
+                f"({r['run_s'] * 90 / r['sim_s']:.2f} s per 90 s)", align="lrr")
+
+
+def format_tick_bench(r: dict) -> str:
+    return tick_table(r).markdown()

@@ -62,34 +62,39 @@ def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mo
             "compute_ms": metrics["agent_compute_ms"], "rss_mb": rss, "cpu_s": cpu}
 
 
-def format_up_bench(r: dict) -> str:
+def up_table(r: dict):
+    from dfcoa_net.tables import TextTable
+
     sim_s = r["ticks"] * 0.1
     lat = r["latency_ms"] or {}
     comp = r["compute_ms"] or {}
     agents_rss = [v for k, v in r["rss_mb"].items() if k.startswith("agent")]
     others = ", ".join(f"{k} {v:.0f}" for k, v in r["rss_mb"].items() if not k.startswith("agent"))
-    lines = [
-        f"dfcoa-net up, {r['agents']} agents, {r['mode']}, {r.get('security', 'secured')}"
-        + (f" at {r['speed']}x" if r["mode"] == "realtime" else "")
-        + f", {r['ticks']} ticks ({sim_s:.0f} s of sim)", "",
-        "| figure | value |", "|---|---:|",
-        f"| start-up (supervisor start -> tick 0) | {r['startup_s']:.2f} s |",
-        f"| run after start-up | {r['up_wall_s']:.2f} s = {sim_s / r['up_wall_s']:.1f}x real "
-        "time |",
-        f"| baseline: simulate in one process | {r['simulate_wall_s']:.2f} s = "
-        f"{r['sim_ticks'] * 0.1 / r['simulate_wall_s']:.1f}x real time |",
-        f"| up / simulate wall time | {r['up_wall_s'] / r['simulate_wall_s']:.2f} |",
-        "| loop latency p50 / p90 / p99 / max | " + " / ".join(
-            f"{lat.get(q, float('nan')):.2f}" for q in ("p50", "p90", "p99", "max")) + " ms |",
-        f"| deadline misses | {r['deadline_misses']} |",
-        "| agent compute p50 / p99 | " + " / ".join(
-            f"{comp.get(q, float('nan')):.2f}" for q in ("p50", "p99")) + " ms |",
-        f"| RSS per agent (max) | {max(agents_rss):.0f} MB |" if agents_rss else "",
-        f"| RSS of the others | {others} (MB) |",
-        "| CPU time per process (s, sampled every 0.5 s) | " + ", ".join(
-            f"{k} {v:.1f}" for k, v in r.get("cpu_s", {}).items()) + " |",
+    rows = [
+        ("start-up (supervisor start -> tick 0)", f"{r['startup_s']:.2f} s"),
+        ("run after start-up", f"{r['up_wall_s']:.2f} s = {sim_s / r['up_wall_s']:.1f}x real "
+         "time"),
+        ("baseline: simulate in one process", f"{r['simulate_wall_s']:.2f} s = "
+         f"{r['sim_ticks'] * 0.1 / r['simulate_wall_s']:.1f}x real time"),
+        ("up / simulate wall time", f"{r['up_wall_s'] / r['simulate_wall_s']:.2f}"),
+        ("loop latency p50 / p90 / p99 / max", " / ".join(
+            f"{lat.get(q, float('nan')):.2f}" for q in ("p50", "p90", "p99", "max")) + " ms"),
+        ("deadline misses", f"{r['deadline_misses']}"),
+        ("agent compute p50 / p99", " / ".join(
+            f"{comp.get(q, float('nan')):.2f}" for q in ("p50", "p99")) + " ms"),
+        *([("RSS per agent (max)", f"{max(agents_rss):.0f} MB")] if agents_rss else []),
+        ("RSS of the others", f"{others} (MB)"),
+        ("CPU time per process (s, sampled every 0.5 s)", ", ".join(
+            f"{k} {v:.1f}" for k, v in r.get("cpu_s", {}).items())),
     ]
-    return "\n".join(ln for ln in lines if ln)
+    title = (f"dfcoa-net up, {r['agents']} agents, {r['mode']}, {r.get('security', 'secured')}"
+             + (f" at {r['speed']}x" if r["mode"] == "realtime" else "")
+             + f", {r['ticks']} ticks ({sim_s:.0f} s of sim)")
+    return TextTable(("figure", "value"), rows, title=title, align="lr")
+
+
+def format_up_bench(r: dict) -> str:
+    return up_table(r).markdown()
 
 
 def run_security_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mode,
@@ -111,8 +116,10 @@ def _median(xs: list[float]) -> float:
     return ys[n // 2] if n % 2 else (ys[n // 2 - 1] + ys[n // 2]) / 2
 
 
-def format_security_bench(runs: dict[str, list[dict]]) -> str:
+def security_table(runs: dict[str, list[dict]]):
     """Medians of each setting side by side, and each setting's ratio to ``insecure``."""
+    from dfcoa_net.tables import TextTable, align_figures
+
     figures = {
         "start-up (supervisor start -> tick 0), s": lambda r: r["startup_s"],
         "run after start-up, s": lambda r: r["up_wall_s"],
@@ -124,18 +131,20 @@ def format_security_bench(runs: dict[str, list[dict]]) -> str:
     }
     names = list(runs)
     first = runs[names[0]][0]
-    lines = [f"dfcoa-net up, {first['agents']} agents, {first['mode']}, {first['ticks']} ticks, "
-             f"median of {len(runs[names[0]])} interleaved runs each", "",
-             "| figure | " + " | ".join(names) + " | " + " | ".join(
-                 f"{n} / insecure" for n in names[1:]) + " |",
-             "|---|" + "---:|" * (2 * len(names) - 1)]
+    rows = []
     for label, get in figures.items():
         med = [_median([float(get(r)) for r in runs[n]]) for n in names]
         ratios = [f"{m / med[0]:.2f}" if med[0] else "-" for m in med[1:]]
-        lines.append(f"| {label} | " + " | ".join(f"{m:.2f}" for m in med) + " | "
-                     + " | ".join(ratios) + " |")
+        rows.append((label, *(f"{m:.2f}" for m in med), *ratios))
     sim_s = first["ticks"] * 0.1
     speed = [_median([sim_s / r["up_wall_s"] for r in runs[n]]) for n in names]
-    lines.append("| speed, x real time | " + " | ".join(f"{v:.1f}" for v in speed) + " | "
-                 + " | ".join(f"{v / speed[0]:.2f}" for v in speed[1:]) + " |")
-    return "\n".join(lines)
+    rows.append(("speed, x real time", *(f"{v:.1f}" for v in speed),
+                 *(f"{v / speed[0]:.2f}" for v in speed[1:])))
+    return TextTable(("figure", *names, *(f"{n} / insecure" for n in names[1:])), rows,
+                     title=f"dfcoa-net up, {first['agents']} agents, {first['mode']}, "
+                     f"{first['ticks']} ticks, median of {len(runs[names[0]])} interleaved "
+                     "runs each", align=align_figures(2 * len(names)))
+
+
+def format_security_bench(runs: dict[str, list[dict]]) -> str:
+    return security_table(runs).markdown()

@@ -1,32 +1,78 @@
 """The ``dfcoa-net bench ...`` commands: each runs one benchmark of ``dfcoa_net.bench`` and
-prints its Markdown table (ratios against a baseline run side by side)."""
+prints its tables (ratios against a baseline run side by side): rich tables in the style of
+every command (``dfcoa_net.tables``), or with ``--markdown`` the Markdown of
+docs/benchmarks.md."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated
 
 import typer
 from pydantic import ValidationError
 
-from dfcoa_net.cli.app import ModeOpt, SpeedOpt, bench_app, fail, fleet_overrides, load
+from dfcoa_net.cli.app import (
+    ModeOpt,
+    SpeedOpt,
+    bench_app,
+    console,
+    err_console,
+    fail,
+    fleet_overrides,
+    load,
+)
 from dfcoa_net.config import Mode
+
+MarkdownOpt = Annotated[bool, typer.Option(
+    "--markdown", help="Print Markdown tables (as in docs/benchmarks.md) instead.")]
+
+
+def show(tables, markdown: str | None = None) -> None:
+    """Print ``TextTable``s as rich tables, or the Markdown text when given (--markdown)."""
+    if markdown is not None:
+        typer.echo(markdown)
+        return
+    for t in tables:
+        console.print(t.rich())
+
+
+def note(msg: str) -> None:
+    err_console.print(f"note: {msg}", markup=False, highlight=False, soft_wrap=True)
+
+
+def _planner_error(exc: ValidationError) -> str:
+    """One line per bad option: ``--weight-from: Input should be 'goal' or 'start'``."""
+    return "\n".join(f"--{'.'.join(map(str, e['loc'])).replace('_', '-')}: "
+                     + str(e["msg"]).removeprefix("Value error, ") for e in exc.errors())
 
 
 @bench_app.command("plan")
 def bench_plan(
     rows: Annotated[int, typer.Option(min=1, help="Rows per MovingAI .scen file.")] = 50,
     repeats: Annotated[int, typer.Option(min=1, help="Runs per query (fastest kept).")] = 3,
-    data_dir: Annotated[str | None, typer.Option(help="MovingAI folder (default: "
-                                                 "shared/data/movingai beside the repo).")] = None,
+    data: Annotated[Path | None, typer.Option(
+        "--data", "--data-dir", show_default=False,
+        help="MovingAI maps: a folder, or one .map X.map whose scenarios are X.map.scen, "
+        "X.scen or X-random-1.scen. Default: $DFCOA_DATA, else shared/data beside the "
+        "repository.")] = None,
     pyastar: Annotated[bool, typer.Option(help="Also time pyastar2d (bench extra).")] = True,
     alpha: Annotated[float | None, typer.Option(help="Improved A*'s alpha.")] = None,
     beta: Annotated[float | None, typer.Option(help="Improved A*'s beta (o(n) term).")] = None,
     weight_from: Annotated[str | None, typer.Option(help="goal (the literal r of docs/design.md "
                                                     "section 5) or start (Pohl's ramp).")] = None,
+    markdown: MarkdownOpt = False,
 ) -> None:
     """Improved vs classic A* (and pyastar2d when installed) on scenario and MovingAI maps."""
-    from dfcoa_net.bench.plan import format_plan_bench, run_plan_bench, scenario_case
+    from dfcoa_net.bench.data import DataError, movingai_maps, resolve_data
+    from dfcoa_net.bench.plan import (
+        format_plan_bench,
+        plan_tables,
+        pyastar_module,
+        run_plan_bench,
+        scenario_case,
+    )
     from dfcoa_net.loader import load_scenario, resolve_scenario
+    from dfcoa_net.maps import MapError
 
     sc, _ = load_scenario(resolve_scenario("scenario1"))
     overrides = {k: v for k, v in (("alpha", alpha), ("beta", beta),
@@ -34,42 +80,58 @@ def bench_plan(
     try:
         cfg = type(sc.leader.planner).model_validate({**sc.leader.planner.model_dump(),
                                                       **overrides})
-        table = format_plan_bench(run_plan_bench(
-            rows_per_map=rows, planner=cfg, repeats=repeats,
+    except ValidationError as exc:
+        raise fail(_planner_error(exc)) from exc
+    if pyastar and pyastar_module() is None:
+        note("pyastar2d is not installed (pip install 'dfcoa-net[bench]'): its columns are "
+             "left out")
+    try:
+        maps = movingai_maps(resolve_data(data), note=note)
+        result = run_plan_bench(
+            maps, rows_per_map=rows, planner=cfg, repeats=repeats,
             scenarios=[scenario_case(n) for n in ("scenario1", "scenario2")],
-            use_pyastar=pyastar, data_dir=data_dir))
-    except (ValidationError, FileNotFoundError) as exc:
+            use_pyastar=pyastar)
+    except (DataError, MapError) as exc:
         raise fail(str(exc)) from exc
-    typer.echo(f"improved A*: {cfg.model_dump()}\n" + table)
+    if markdown:
+        typer.echo(f"improved A*: {cfg.model_dump()}\n" + format_plan_bench(result))
+        return
+    console.print(f"improved A*: {cfg.model_dump()}", highlight=False, markup=False,
+                  soft_wrap=True)
+    show(plan_tables(result))
 
 
 @bench_app.command("mcl")
-def bench_mcl() -> None:
+def bench_mcl(markdown: MarkdownOpt = False) -> None:
     """MCL update time at 500 and 5000 particles x 120 beams."""
-    from dfcoa_net.bench.mcl import format_mcl_bench, run_mcl_bench
+    from dfcoa_net.bench.mcl import format_mcl_bench, mcl_tables, run_mcl_bench
 
-    typer.echo(format_mcl_bench(run_mcl_bench()))
+    rows = run_mcl_bench()
+    show(mcl_tables(rows), format_mcl_bench(rows) if markdown else None)
 
 
 @bench_app.command("lidar")
-def bench_lidar() -> None:
+def bench_lidar(markdown: MarkdownOpt = False) -> None:
     """World LiDAR time for 4, 16 and 64 robots x 360 beams."""
-    from dfcoa_net.bench.lidar import format_lidar_bench, run_lidar_bench
+    from dfcoa_net.bench.lidar import lidar_table, run_lidar_bench
 
-    typer.echo(format_lidar_bench(run_lidar_bench()))
+    table = lidar_table(run_lidar_bench())
+    show([table], table.markdown() if markdown else None)
 
 
 @bench_app.command("tick")
 def bench_tick(
     scenario: Annotated[str, typer.Argument(help="Scenario.")] = "scenario1",
     agents: Annotated[int, typer.Option(min=1)] = 4,
-    sim_s: Annotated[float, typer.Option(help="Simulated seconds to run.")] = 90.0,
+    sim_s: Annotated[float, typer.Option(min=1.0, help="Simulated seconds to run.")] = 90.0,
+    markdown: MarkdownOpt = False,
 ) -> None:
     """One whole in-process tick (world + leader + N agents), and a full run's wall time."""
-    from dfcoa_net.bench.tick import format_tick_bench, run_tick_bench
+    from dfcoa_net.bench.tick import run_tick_bench, tick_table
 
     sc, grid = load(scenario, fleet_overrides(agents))
-    typer.echo(format_tick_bench(run_tick_bench(sc, grid, sim_s)))
+    table = tick_table(run_tick_bench(sc, grid, sim_s))
+    show([table], table.markdown() if markdown else None)
 
 
 @bench_app.command("up")
@@ -84,15 +146,16 @@ def bench_up(
         "side, --insecure the baseline.")] = "secured",
     repeat: Annotated[int, typer.Option(min=1, max=20, help="compare: interleaved runs of "
                                         "each setting (medians are printed).")] = 3,
+    markdown: MarkdownOpt = False,
 ) -> None:
     """The networked fleet against the in-process run: start-up, speed, latency, memory; or
     (--security compare) what credentials, access control and TLS cost."""
     from dfcoa_net.bench.up import (
         SECURITY,
-        format_security_bench,
-        format_up_bench,
         run_security_bench,
         run_up_bench,
+        security_table,
+        up_table,
     )
     from dfcoa_net.fleet import StartPoseError
     from dfcoa_net.leader.core import PlanningError
@@ -104,9 +167,9 @@ def bench_up(
         if security == "compare":
             runs = run_security_bench(sc, grid, sim_s, mode, speed, repeat,
                                       progress=lambda m: typer.echo(m, err=True))
-            typer.echo(format_security_bench(runs))
-            return
-        result = run_up_bench(sc, grid, sim_s, mode, speed, security)
+            table = security_table(runs)
+        else:
+            table = up_table(run_up_bench(sc, grid, sim_s, mode, speed, security))
     except (StartPoseError, PlanningError, RuntimeError) as exc:
         raise fail(str(exc)) from exc
-    typer.echo(format_up_bench(result))
+    show([table], table.markdown() if markdown else None)

@@ -135,7 +135,7 @@ def experiment(
     """Run a fault-injection sweep: every condition x seed on a fresh fleet; writes
     results.csv, results.md and results.png."""
     from dfcoa_net.loader import bundled_experiments, load_experiment
-    from dfcoa_net.ops.experiment import run_experiment
+    from dfcoa_net.ops.experiment import run_experiment, summary_tables
     from dfcoa_net.ops.faults import FaultSpecError
     from dfcoa_net.rundir.files import default_run_dir
 
@@ -152,7 +152,7 @@ def experiment(
         raise fail(str(exc)) from exc
     out_dir = out or default_run_dir(exp.name)
     if exp.maps is not None:  # a sweep over maps, in this process
-        from dfcoa_net.ops.mapsweep import run_map_sweep
+        from dfcoa_net.ops.mapsweep import run_map_sweep, sweep_tables
 
         try:
             rows = run_map_sweep(exp, path.parent, out_dir, progress=lambda k, n, r: console.print(
@@ -161,15 +161,15 @@ def experiment(
                 markup=False, soft_wrap=True))
         except (ConfigError, MapError, ValueError) as exc:
             raise fail(str(exc)) from exc
-        console.print((out_dir / "results.md").read_text(), markup=False, highlight=False)
-        console.print(f"results: {out_dir}", highlight=False)
+        console.print(*(t.rich() for t in sweep_tables(rows, terminal=True)))
+        console.print(f"results: {out_dir} (results.md, results.csv)", highlight=False)
         raise typer.Exit(0 if all(r["success"] for r in rows) else 1)
     try:
         rows = run_experiment(exp, path.parent, out_dir, console=console, log=log_config(ctx))
     except (ConfigError, FaultSpecError, MapError, ValueError) as exc:
         raise fail(str(exc)) from exc
-    console.print((out_dir / "results.md").read_text(), markup=False, highlight=False)
-    console.print(f"results: {out_dir}", highlight=False)
+    console.print(*(t.rich() for t in summary_tables(exp, rows)))
+    console.print(f"results: {out_dir} (results.md, results.csv, results.png)", highlight=False)
     raise typer.Exit(1 if any(r["rc"] != 0 for r in rows) else 0)
 
 

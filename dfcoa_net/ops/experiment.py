@@ -7,12 +7,14 @@ figures of each run (its metrics.json and fault table) go into one row of ``resu
 ``results.md`` holds the per-condition summary (worst case over the seeds where a bar is a worst
 case: collisions, stability, detection, rejoin) and ``results.png`` plots it. A run that fails
 is a row with its exit code, not the end of the sweep; the tables are rewritten after every
-run, so an interrupted sweep keeps what it finished.
+run, so an interrupted sweep keeps what it finished. ``summary_tables`` is the same summary for
+a terminal (two narrower tables, in the style of every command's).
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -24,6 +26,7 @@ from dfcoa_net.maps import grid_from_config
 from dfcoa_net.ops.faults import parse_fault, with_faults
 from dfcoa_net.rundir.files import write_atomic
 from dfcoa_net.rundir.report import fmt_value
+from dfcoa_net.tables import TextTable, align_figures
 
 COLUMNS = ("condition", "seed", "rc", "goal_reached", "collisions", "fce_rms_m", "fse_rms_m",
            "stability_pct", "min_inter_vehicle_m", "latency_p99_ms", "deadline_misses",
@@ -32,6 +35,20 @@ COLUMNS = ("condition", "seed", "rc", "goal_reached", "collisions", "fce_rms_m",
 _WORST_MAX = ("collisions", "detected_s", "rejoin_s", "restart_error_m", "no_leader_s",
               "takeover_s", "fce_rms_m", "fse_rms_m", "latency_p99_ms", "deadline_misses")
 _WORST_MIN = ("stability_pct", "min_inter_vehicle_m")
+SUMMARY = ("runs", "failed", "goal_all", *COLUMNS[4:-1])  # the summary's columns after condition
+# the terminal's tables of the summary, narrow enough for 80 columns: (title, ((column,
+# header), ...))
+_TERMINAL = (
+    ("outcome", (("runs", "runs"), ("failed", "failed"), ("goal_all", "goal in all"),
+                 ("collisions", "collisions"), ("stability_pct", "stability %"),
+                 ("min_inter_vehicle_m", "min distance m"))),
+    ("errors and network", (("fce_rms_m", "FCE RMS m"), ("fse_rms_m", "FSE RMS m"),
+                            ("latency_p99_ms", "latency p99 ms"),
+                            ("deadline_misses", "deadline misses"))),
+    ("faults", (("detected_s", "detected s"), ("rejoin_s", "rejoin s"),
+                ("restart_error_m", "restart error m"), ("no_leader_s", "no leader s"),
+                ("takeover_s", "takeover s"))),
+)
 
 
 def _worst(values, key: str):
@@ -76,22 +93,43 @@ def summarise(rows: list[dict]) -> list[dict]:
     return out
 
 
+def _setting(exp: ExperimentConfig) -> str:
+    return (f"scenario {exp.scenario}, {exp.agents} agents, {exp.mode} x{exp.speed:g}, seeds "
+            f"{', '.join(map(str, exp.seeds))}. Worst case over the seeds (max of errors, "
+            "delays and collisions; min of stability and distance).")
+
+
+def summary_table(rows: list[dict]) -> TextTable:
+    """The per-condition summary (``summarise``) as results.md holds it: every column."""
+    return TextTable(("condition", *SUMMARY), [
+        (s["condition"], *(fmt_value(s[k]) for k in SUMMARY)) for s in summarise(rows)],
+        align=align_figures(1 + len(SUMMARY)))
+
+
+def summary_tables(exp: ExperimentConfig, rows: list[dict]) -> list[TextTable]:
+    """The summary for a terminal: outcome, errors and network, faults; each with the
+    condition and readable headers, the figures of results.md. A column no condition has a
+    figure in is left out (no fault: no detection time), and so is a table left with none."""
+    summary = summarise(rows)
+    out = []
+    for title, cols in _TERMINAL:
+        cols = [(k, h) for k, h in cols if any(s[k] is not None for s in summary)]
+        if cols:
+            out.append(TextTable(("condition", *(h for _, h in cols)), [
+                (s["condition"], *(fmt_value(s[k]) for k, _ in cols)) for s in summary],
+                title=f"experiment {exp.name}: {title}", align=align_figures(1 + len(cols))))
+    out[-1] = dataclasses.replace(out[-1], caption=_setting(exp))  # "outcome" is never empty
+    return out
+
+
 def write_tables(exp: ExperimentConfig, rows: list[dict], out: Path) -> None:
     buf = io.StringIO(newline="")
     w = csv.DictWriter(buf, fieldnames=COLUMNS)
     w.writeheader()
     w.writerows(rows)
     write_atomic(out / "results.csv", buf.getvalue())
-    summary = summarise(rows)
-    keys = [k for k in ("runs", "failed", "goal_all", *COLUMNS[4:-1])]
-    lines = [f"# Experiment {exp.name}", "", exp.description.strip(), "",
-             f"scenario {exp.scenario}, {exp.agents} agents, {exp.mode} x{exp.speed:g}, seeds "
-             f"{', '.join(map(str, exp.seeds))}. Worst case over the seeds (max of errors, "
-             "delays and collisions; min of stability and distance).", "",
-             "| condition | " + " | ".join(keys) + " |",
-             "|---|" + "---:|" * len(keys)]
-    for s in summary:
-        lines.append(f"| {s['condition']} | " + " | ".join(fmt_value(s[k]) for k in keys) + " |")
+    lines = [f"# Experiment {exp.name}", "", exp.description.strip(), "", _setting(exp), "",
+             summary_table(rows).markdown()]
     write_atomic(out / "results.md", "\n".join(lines) + "\n")
 
 
@@ -139,7 +177,7 @@ def run_experiment(exp: ExperimentConfig, base_dir: Path, out: Path, console=Non
     for c in exp.conditions:  # a bad fault anywhere fails now, not an hour in
         for f in c.faults:
             parse_fault(f)
-    out.mkdir(parents=True, exist_ok=True)
+    make_out_dir(out)
     rows: list[dict] = []
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/"
                   "{task.total}"), TimeElapsedColumn(), console=console) as progress:
@@ -158,6 +196,15 @@ def run_experiment(exp: ExperimentConfig, base_dir: Path, out: Path, console=Non
             progress.advance(task)
     plot(rows, out)
     return rows
+
+
+def make_out_dir(out: Path) -> None:
+    """The sweep's output directory; ``ValueError`` (one line) when it cannot be made."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"{out}: cannot make the output directory "
+                         f"({exc.strerror or exc})") from exc
 
 
 def _slug(text: str) -> str:

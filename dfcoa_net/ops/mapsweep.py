@@ -11,7 +11,8 @@ finds with room for the formation (a map too small for it gets the formation shr
 A run succeeds when the formation reached the goal, with no collision and no agent stuck. A
 map where no start fits, or where the leader finds no path, is a row with its reason, not the
 end of the sweep. ``results.csv`` has one row per run, ``results.md`` the success table per map
-group; both are rewritten after every run.
+group (``sweep_tables``, which a terminal prints as they are); both are rewritten after every
+run.
 """
 
 from __future__ import annotations
@@ -30,7 +31,9 @@ from dfcoa_net.leader.core import PlanningError
 from dfcoa_net.loader import format_validation_error, load_scenario, resolve_scenario
 from dfcoa_net.mapgen import field_start_goal, random_field, start_and_goal
 from dfcoa_net.maps import MapError, grid_from_config
+from dfcoa_net.ops.experiment import make_out_dir
 from dfcoa_net.rundir.files import write_atomic
+from dfcoa_net.tables import TextTable, align_figures
 
 COLUMNS = ("group", "map", "agents", "success", "reason", "goal_reached", "collisions",
            "stuck", "stability_pct", "fce_rms_m", "time_to_goal_formation_s",
@@ -138,14 +141,11 @@ def _row(group: str, name: str, agents: int, run_dir: Path, m: dict | None,
     return row
 
 
-def _write(out: Path, rows: list[dict]) -> None:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=COLUMNS)
-    w.writeheader()
-    w.writerows(rows)
-    write_atomic(out / "results.csv", buf.getvalue())
-    lines = ["| maps | agents | runs | success | collisions (runs) | stuck (runs) | stability "
-             "(mean) | FCE RMS (mean) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+def sweep_tables(rows: list[dict], terminal: bool = False) -> list[TextTable]:
+    """Success per map group and fleet size (its caption: how many runs succeeded), and the
+    failed runs with their reason when there are any; ``terminal``: with titles (results.md
+    has none)."""
+    cells = []
     for key in dict.fromkeys((r["group"], r["agents"]) for r in rows):
         rs = [r for r in rows if (r["group"], r["agents"]) == key]
         ran = [r for r in rs if r["goal_reached"] is not None]
@@ -154,18 +154,33 @@ def _write(out: Path, rows: list[dict]) -> None:
             v = [r[k] for r in ran if r[k] is not None]
             return f"{np.mean(v):.2f}" if v else "-"
 
-        lines.append(f"| {key[0]} | {key[1]} | {len(rs)} | "
-                     f"{100 * sum(r['success'] for r in rs) / len(rs):.0f} % | "
-                     f"{sum(1 for r in ran if r['collisions'])} | "
-                     f"{sum(1 for r in ran if r['stuck'])} | {mean('stability_pct')} | "
-                     f"{mean('fce_rms_m')} |")
+        cells.append((str(key[0]), str(key[1]), str(len(rs)),
+                      f"{100 * sum(r['success'] for r in rs) / len(rs):.0f} %",
+                      str(sum(1 for r in ran if r["collisions"])),
+                      str(sum(1 for r in ran if r["stuck"])), mean("stability_pct"),
+                      mean("fce_rms_m")))
     failed = [r for r in rows if not r["success"]]
-    lines += ["", f"{len(rows) - len(failed)} of {len(rows)} runs succeeded (formation at the "
-              "goal, no collision, no agent stuck)."]
+    out = [TextTable(("maps", "agents", "runs", "success", "collisions (runs)", "stuck (runs)",
+                      "stability (mean)", "FCE RMS (mean)"), cells,
+                     title="map sweep: success per map group and fleet size" if terminal
+                     else None, caption=f"{len(rows) - len(failed)} of {len(rows)} runs "
+                     "succeeded (formation at the goal, no collision, no agent stuck).",
+                     align=align_figures(8))]
     if failed:
-        lines += ["", "| map | agents | why |", "|---|---:|---|"]
-        lines += [f"| {r['map']} | {r['agents']} | {r['reason']} |" for r in failed]
-    write_atomic(out / "results.md", "\n".join(lines) + "\n")
+        out.append(TextTable(("map", "agents", "why"), [
+            (str(r["map"]), str(r["agents"]), str(r["reason"])) for r in failed],
+            title="failed runs" if terminal else None, align="lrl"))
+    return out
+
+
+def _write(out: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS)
+    w.writeheader()
+    w.writerows(rows)
+    write_atomic(out / "results.csv", buf.getvalue())
+    write_atomic(out / "results.md", "\n\n".join(t.markdown() for t in sweep_tables(rows))
+                 + "\n")
 
 
 def run_map_sweep(exp: ExperimentConfig, base_dir: Path, out: Path, progress=None) -> list[dict]:
@@ -184,7 +199,7 @@ def run_map_sweep(exp: ExperimentConfig, base_dir: Path, out: Path, progress=Non
     maps = map_set(exp, base_dir)
     rows: list[dict] = []
     rng = np.random.default_rng(exp.seeds[0] + 1)
-    out.mkdir(parents=True, exist_ok=True)
+    make_out_dir(out)
     total = len(maps) * len(exp.maps.agents)
     for group, name, cfg in maps:
         for n in exp.maps.agents:
