@@ -198,15 +198,20 @@ def _points_in_polygon(X: np.ndarray, Y: np.ndarray, poly: np.ndarray) -> np.nda
     return inside
 
 
-def load_movingai_blocked(path: str | Path, max_cells: int = 16_000_000) -> np.ndarray:
-    """Raw MovingAI grid, file orientation: ``blocked[y, x]`` with row 0 the file's top line."""
-    p = Path(path)
+def _text_lines(p: Path, what: str) -> list[str]:
+    """The lines of a text file, or a one-line ``MapError`` naming it."""
     try:
-        lines = p.read_text().splitlines()
+        return p.read_text().splitlines()
     except OSError as exc:
         raise MapError(f"{p}: cannot read ({exc.strerror})") from exc
     except UnicodeDecodeError as exc:
-        raise MapError(f"{p}: not a MovingAI text map (not UTF-8)") from exc
+        raise MapError(f"{p}: not {what} (not UTF-8)") from exc
+
+
+def load_movingai_blocked(path: str | Path, max_cells: int = 16_000_000) -> np.ndarray:
+    """Raw MovingAI grid, file orientation: ``blocked[y, x]`` with row 0 the file's top line."""
+    p = Path(path)
+    lines = _text_lines(p, "a MovingAI text map")
     header: dict[str, str] = {}
     i = 0
     while i < len(lines) and lines[i].strip() != "map":
@@ -231,12 +236,7 @@ def load_movingai_blocked(path: str | Path, max_cells: int = 16_000_000) -> np.n
 def load_movingai_scen(path: str | Path) -> list[dict]:
     """Rows of a ``.scen`` file: map, width, height, start (x, y), goal (x, y), optimal length."""
     p = Path(path)
-    try:
-        lines = p.read_text().splitlines()
-    except OSError as exc:
-        raise MapError(f"{p}: cannot read ({exc.strerror})") from exc
-    except UnicodeDecodeError as exc:
-        raise MapError(f"{p}: not a MovingAI .scen text file (not UTF-8)") from exc
+    lines = _text_lines(p, "a MovingAI .scen text file")
     rows = []
     for n, line in enumerate(lines[1:], start=2):
         f = line.split("\t") if "\t" in line else line.split()
