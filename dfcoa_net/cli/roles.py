@@ -160,6 +160,11 @@ def record(ctx: typer.Context, connect: ConnectOpt,
     sc, grid, net = _setup(ctx, "recorder", 0, scenario, agents, seed, connect, fleet,
                            supervisor, lease_s,
                            _security(secrets, identity or "recorder", insecure, zenoh_config))
+    if resume and not soak and (out / "metrics.json").exists():
+        # a restart resumes an unfinished run; a unit that always passes --resume
+        # (deploy/systemd) must not add a new mission to a finished one
+        raise fail(f"--resume: {out} holds a finished mission (its metrics.json): give the "
+                   "recorder a new run directory")
     _exit(run_recorder(sc, grid, net, out, mode, plots=plots, resume=resume, soak=soak))
 
 
@@ -189,7 +194,7 @@ def router(
             check_endpoint(e)
         except ValueError as exc:
             raise fail(f"{opt}: {exc}") from exc
-    wide = [e for e in listen if not _loopback(e)]
+    wide = [e for e in [*listen, *_file_listeners(zenoh_config)] if not _loopback(e)]
     if wide and secrets is None:
         raise fail(f"--listen {wide[0]}: a router reachable beyond this host must check "
                    "credentials: give --secrets DIR (dfcoa-net secrets init)")
@@ -202,6 +207,26 @@ def router(
         raise fail(format_validation_error("command line", exc)) from exc
     except (ValueError, RuntimeError) as exc:  # bad secrets; a listener zenoh refused
         raise fail(str(exc)) from exc
+
+
+def _file_listeners(zenoh_config: Path | None) -> list[str]:
+    """The listen endpoints an operator's --zenoh-config file sets (they replace --listen's,
+    so the rule for a router reachable beyond this host applies to them too)."""
+    if zenoh_config is None:
+        return []
+    from dfcoa_net.config import ConfigError
+    from dfcoa_net.net.session import operator_settings
+
+    try:
+        settings = operator_settings(zenoh_config)
+    except ConfigError as exc:
+        raise fail(f"--zenoh-config {exc}") from exc
+    out: list[str] = []
+    for key, value in settings.items():
+        if key == "listen/endpoints" or key.startswith("listen/endpoints/"):
+            out += [e for e in (value if isinstance(value, list) else [value])
+                    if isinstance(e, str)]
+    return out
 
 
 def _loopback(endpoint: str) -> bool:

@@ -21,6 +21,7 @@ from netutil import (
     RouterProc,
     ctrl_c_when,
     free_port,
+    metric_differences,
     run_cli,
     slow_scenario1,
     ticking,
@@ -36,23 +37,6 @@ from dfcoa_net.viz import check
 
 TIMEOUT_S = 900
 
-
-
-# wall-clock figures exist only where there is a network; everything else must be equal
-WALL_CLOCK = {".latency_ms", ".agent_compute_ms"}
-
-
-def _differences(a, b, path=""):
-    if path in WALL_CLOCK:
-        return
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in sorted(set(a) | set(b)):
-            yield from _differences(a.get(k), b.get(k), f"{path}.{k}")
-    elif isinstance(a, float) and isinstance(b, float):
-        if abs(a - b) > 1e-9:
-            yield path, a, b
-    elif a != b:
-        yield path, a, b
 
 
 def _secured_router(run_dir, fleet: str, n_agents: int) -> dict:
@@ -92,7 +76,7 @@ def test_lockstep_up_equals_simulate(scenario, links, tmp_path):
     a = json.loads((tmp_path / "up" / "metrics.json").read_text())
     b = json.loads((tmp_path / "sim" / "metrics.json").read_text())
     assert a["mode"] == "lockstep" and b["mode"] == "simulate"
-    assert list(_differences(a, b)) == [(".mode", "lockstep", "simulate")]
+    assert list(metric_differences(a, b)) == [(".mode", "lockstep", "simulate")]
     assert a["goal_reached"] and a["collisions"] == 0 and a["ticks"] > 800
     # the world timed every answer: sensors(k) published -> cmd(k) received, no misses
     rec = load_recording(tmp_path / "up" / "arrays.npz")
@@ -200,7 +184,7 @@ def test_two_hosts_two_linked_routers_over_mutual_tls(tmp_path):
     assert sim.returncode == 0
     got = json.loads((tmp_path / "host1" / "metrics.json").read_text())
     ref = json.loads((tmp_path / "sim" / "metrics.json").read_text())
-    assert list(_differences(got, ref)) == [(".mode", "lockstep", "simulate")]
+    assert list(metric_differences(got, ref)) == [(".mode", "lockstep", "simulate")]
 
 
 @pytest.mark.slow
@@ -286,7 +270,7 @@ def test_lockstep_up_with_an_adapting_formation_equals_simulate(tmp_path):
     assert sim.returncode == 0, sim.stderr[-2000:]
     a = json.loads((tmp_path / "up" / "metrics.json").read_text())
     b = json.loads((tmp_path / "sim" / "metrics.json").read_text())
-    assert list(_differences(a, b)) == [(".mode", "lockstep", "simulate")]
+    assert list(metric_differences(a, b)) == [(".mode", "lockstep", "simulate")]
     shape = load_recording(tmp_path / "up" / "arrays.npz").vl_shape
     assert shape[:, 1].max() == pytest.approx(1.0)  # the fleet did file into a column
 
@@ -302,7 +286,7 @@ def test_the_python_api_runs_the_networked_fleet_as_up_does(tmp_path):
     net = dn.up(sc, out=tmp_path / "up", fleet="api", echo=lines.append)
     ref = dn.simulate(sc)
     assert net.rc == 1 and net.run_dir == tmp_path / "up"  # 20 s: the time cap, as simulate
-    assert list(_differences(net.metrics, ref.metrics)) == [(".mode", "lockstep", "simulate")]
+    assert list(metric_differences(net.metrics, ref.metrics)) == [(".mode", "lockstep", "simulate")]
     assert any("world (pid" in line for line in lines)
     assert (tmp_path / "up" / "zenoh" / "router.json").exists()  # secured: its ACL written
 

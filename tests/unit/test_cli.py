@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from dfcoa_net.cli import app
@@ -83,3 +84,13 @@ def test_validate_names_blocked_start_slots_and_still_draws(tmp_path):
     assert res.exit_code == 2, res.output
     assert "start slots" in res.output and "would start inside an obstacle" in res.output
     assert png.exists() and png.stat().st_size > 1000
+
+
+@pytest.mark.parametrize("listen", ['["tcp/0.0.0.0:7999"]', '{ router: ["tcp/0.0.0.0:7999"] }'])
+def test_a_router_open_beyond_this_host_needs_secrets_also_from_its_config_file(tmp_path, listen):
+    """--zenoh-config's listen endpoints replace --listen's: the rule covers them too."""
+    cfg = tmp_path / "wide.json5"
+    cfg.write_text(f"{{ listen: {{ endpoints: {listen} }} }}\n")
+    r = runner.invoke(app, ["router", "--listen", "tcp/127.0.0.1:7998", "--insecure",
+                                 "--zenoh-config", str(cfg)])
+    assert r.exit_code == 2 and "tcp/0.0.0.0:7999" in r.output and "--secrets" in r.output
