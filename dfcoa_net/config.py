@@ -444,6 +444,8 @@ class SupervisorConfig(Strict):
     disk_reserve_mb: PosFloat = 4.0
     # run.mcap also holds the mission in Foxglove's schemas (docs/design.md section 9)
     record_foxglove: bool = True
+    # fork every process from one pre-warmed Python (ops/zygote.py; docs/design.md section 1)
+    fork_server: bool = True
 
 
 class ChaosConfig(Strict):

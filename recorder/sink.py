@@ -14,6 +14,8 @@ attachments, so that the recording alone rebuilds the report.
 from __future__ import annotations
 
 import errno
+import logging
+import queue
 import shutil
 import threading
 import time
@@ -42,9 +44,18 @@ class Sink:
         self.scene = scene  # a viz.scene.FleetScene, or None: the wire messages only
         for name, data in (attachments or {}).items():
             self.log.attach(name, data)
+        self._queue: queue.SimpleQueue | None = None
         if scene is not None:
             for topic, msg, t_ns in scene.start():
                 self.log.write_encoded(topic, encode(msg), t_ns)
+            # the writing, the scene's included, happens on a thread of its own: a Zenoh
+            # callback that waits for it would hold up the publishers (reliable, blocking) and
+            # with them the fleet's ticks (measured: on two loaded cores the lockstep run
+            # missed deadlines while the callback drew and wrote)
+            self._queue = queue.SimpleQueue()
+            self._writer = threading.Thread(target=self._drain, name="mcap-writer",
+                                            daemon=True)
+            self._writer.start()
 
     def rotate(self, segment: Path, keep: list[Path] | None = None) -> None:
         """Finish the current segment and go on in ``segment``; delete ``keep``'s overflow
@@ -80,11 +91,25 @@ class Sink:
 
     def write(self, key: str, kind: str, payload: bytes, msg=None) -> None:
         """One wire message, at the simulated time of ``msg`` (its decoded form) where it has
-        one (else the receive time), and what the scene makes of it."""
+        one (else the receive time), and what the scene makes of it; with a scene it is queued
+        for the writer thread and this returns at once."""
+        if self._queue is not None:
+            if not (self.closed or self.full):
+                self._queue.put((key, kind, payload, msg, time.time_ns()))
+            return
+        self._write(key, kind, payload, msg, time.time_ns())
+
+    def _drain(self) -> None:
+        while (item := self._queue.get()) is not None:
+            try:
+                self._write(*item)
+            except Exception:  # noqa: BLE001 - one message the scene cannot draw, not the file
+                logging.getLogger("dfcoa.recorder").exception("could not write a message")
+
+    def _write(self, key: str, kind: str, payload: bytes, msg, now_ns: int) -> None:
         with self.lock:
             if self.closed or self.full:
                 return
-            now_ns = time.time_ns()
             try:
                 if self.scene is None or msg is None:
                     self.log.write(key, kind, payload, now_ns)
@@ -108,6 +133,9 @@ class Sink:
         return self.full
 
     def close(self, metadata: dict) -> None:
+        if self._queue is not None:  # everything queued reaches the file first
+            self._queue.put(None)
+            self._writer.join(timeout=300)
         with self.lock:
             self.closed = True
             if self.full:

@@ -21,6 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import psutil
+
 from dfcoa_net.config import Mode, Scenario
 from dfcoa_net.maps import OccupancyGrid
 
@@ -48,8 +50,12 @@ def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mo
         if (res.rc != 0 and not capped) or res.first_tick_at_s is None:
             raise RuntimeError(f"up failed ({res.rc}); logs in {run_dir}")
         metrics = json.loads((run_dir / "metrics.json").read_text())
-        rss = {p.name: p.max_rss_kb / 1024 for p in res.procs.procs}
-        cpu = {p.name: p.cpu_s for p in res.procs.procs}
+        procs = [*res.procs.procs, *([res.procs.forker] if res.procs.forker else [])]
+        rss = {p.name: p.max_rss_kb / 1024 for p in procs}
+        uss = {p.name: p.max_uss_kb / 1024 for p in procs}
+        pss = {p.name: p.max_pss_kb / 1024 for p in procs}
+        cpu = {p.name: p.cpu_s for p in procs}
+        me = psutil.Process().memory_full_info()  # the supervisor: this process
     # the supervisor saw clock(0) and the last clock: the run between is (ticks - 1) periods
     ticks = res.last_tick + 1
     up_wall = (res.last_tick_at_s - res.first_tick_at_s) * ticks / max(ticks - 1, 1)
@@ -59,7 +65,9 @@ def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mo
             "startup_s": res.first_tick_at_s - res.started_at_s, "sim_ticks": rec.ticks,
             "simulate_wall_s": sim_wall, "latency_ms": metrics["latency_ms"],
             "deadline_misses": metrics["deadline_misses"],
-            "compute_ms": metrics["agent_compute_ms"], "rss_mb": rss, "cpu_s": cpu}
+            "compute_ms": metrics["agent_compute_ms"], "rss_mb": rss, "uss_mb": uss,
+            "pss_mb": pss, "supervisor_pss_mb": getattr(me, "pss", 0) / 2**20, "cpu_s": cpu,
+            "fork_server": res.procs.forker is not None}
 
 
 def up_table(r: dict):
@@ -84,6 +92,7 @@ def up_table(r: dict):
             f"{comp.get(q, float('nan')):.2f}" for q in ("p50", "p99")) + " ms"),
         *([("RSS per agent (max)", f"{max(agents_rss):.0f} MB")] if agents_rss else []),
         ("RSS of the others", f"{others} (MB)"),
+        *_memory_rows(r),
         ("CPU time per process (s, sampled every 0.5 s)", ", ".join(
             f"{k} {v:.1f}" for k, v in r.get("cpu_s", {}).items())),
     ]
@@ -91,6 +100,25 @@ def up_table(r: dict):
              + (f" at {r['speed']}x" if r["mode"] == "realtime" else "")
              + f", {r['ticks']} ticks ({sim_s:.0f} s of sim)")
     return TextTable(("figure", "value"), rows, title=title, align="lr")
+
+
+def _memory_rows(r: dict) -> list[tuple[str, str]]:
+    """USS (what each process alone holds) and PSS (shared pages split among their users):
+    the fleet's real cost when its processes share the fork server's pages."""
+    if "uss_mb" not in r:
+        return []
+    agents = [k for k in r["uss_mb"] if k.startswith("agent")]
+    fleet = sum(r["pss_mb"].values()) + r["supervisor_pss_mb"]
+    others = ", ".join(f"{k} {r['uss_mb'][k]:.0f}/{r['pss_mb'][k]:.0f}"
+                       for k in r["uss_mb"] if not k.startswith("agent"))
+    return [
+        ("processes", "forked from the fork server" if r.get("fork_server") else
+         "each a new interpreter"),
+        *([("USS / PSS per agent (max)", f"{max(r['uss_mb'][k] for k in agents):.0f} / "
+            f"{max(r['pss_mb'][k] for k in agents):.0f} MB")] if agents else []),
+        ("USS / PSS of the others", f"{others} (MB)"),
+        ("PSS of the whole fleet (every process, the supervisor included)", f"{fleet:.0f} MB"),
+    ]
 
 
 def format_up_bench(r: dict) -> str:

@@ -11,6 +11,7 @@ import ctypes
 import os
 import signal
 import sys
+import time
 
 from dfcoa_net.cli import (  # noqa: F401 - registers the commands
     bench,
@@ -36,6 +37,10 @@ def die_with_parent() -> None:
     parent = os.environ.get(PARENT_ENV)
     if not parent or not sys.platform.startswith("linux"):
         return
+    if os.environ.get("DFCOA_FORKED"):  # forked by the zygote: arm only once re-parented
+        end = time.monotonic() + 5.0  # to the supervisor (the middle process exits at once)
+        while str(os.getppid()) != parent and time.monotonic() < end:
+            time.sleep(0.002)
     try:
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
     except (OSError, AttributeError):

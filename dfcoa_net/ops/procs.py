@@ -1,7 +1,8 @@
 """The processes one supervisor started: start each by name, find, stop by its own pid.
 
-Every child is ``python -m dfcoa_net.cli [log options] ROLE ...`` with its standard output and
-error in ``RUN_DIR/logs/<name>.log``; it is stopped by its own pid (SIGINT, it closes cleanly;
+Every child is ``dfcoa-net [log options] ROLE ...`` with its standard output and error in
+``RUN_DIR/logs/<name>.log``: forked from the fork server where one runs (``ops.zygote``), else a
+fresh ``python -m dfcoa_net.cli``. It is stopped by its own pid (SIGINT, it closes cleanly;
 SIGKILL after a timeout), never by name.
 """
 
@@ -16,7 +17,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import psutil
+
 from dfcoa_net.config import LogConfig
+from dfcoa_net.ops.zygote import ForkedProc, Zygote, ZygoteError
 
 
 def free_port() -> int:
@@ -25,7 +29,7 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def stop_process(popen: subprocess.Popen, timeout_s: float = 20.0) -> int | None:
+def stop_process(popen: subprocess.Popen | ForkedProc, timeout_s: float = 20.0) -> int | None:
     """Stop one child by its own pid: SIGINT (it closes cleanly), SIGKILL after ``timeout_s``."""
     if popen.poll() is None:
         popen.send_signal(signal.SIGINT)
@@ -40,27 +44,39 @@ def stop_process(popen: subprocess.Popen, timeout_s: float = 20.0) -> int | None
 @dataclass
 class Proc:
     name: str
-    popen: subprocess.Popen
+    popen: subprocess.Popen | ForkedProc
     log: Path
     expected_exit: bool = False  # the world ends by itself; the others are stopped
     max_rss_kb: int = 0  # the largest resident set seen while the mission ran
+    # the largest unique (only this process's pages) and proportional (shared pages split
+    # among their users) sets seen: what a process costs where many share the fork server's
+    max_uss_kb: int = 0
+    max_pss_kb: int = 0
     cpu_s: float = 0.0  # user + system CPU time at the last sample
+    samples: int = 0
     args: list[str] = field(default_factory=list)
     faulted: bool = False  # killed by the fault schedule: not a failure
     restarts: int = 0
     started_at: float = field(default_factory=time.monotonic)
 
     def sample_rss(self) -> None:
-        """Peak RSS and CPU time so far, from /proc (the benchmark reports both)."""
+        """Peak RSS and CPU time so far, and on every tenth call (every 5 s of the supervisor's
+        samples) USS and PSS (psutil reads smaps_rollup); the benchmark reports them."""
+        full = self.samples % 10 == 0
+        self.samples += 1
         try:
-            for line in Path(f"/proc/{self.popen.pid}/status").read_text().splitlines():
-                if line.startswith("VmRSS:"):
-                    self.max_rss_kb = max(self.max_rss_kb, int(line.split()[1]))
-            # fields after the command name: utime and stime are the 12th and 13th, in ticks
-            stat = Path(f"/proc/{self.popen.pid}/stat").read_text().rsplit(")", 1)[1].split()
-            self.cpu_s = (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
-        except (OSError, ValueError, IndexError):
-            pass  # gone, or not Linux: RSS and CPU are a report, not a requirement
+            ps = psutil.Process(self.popen.pid)
+            if full:
+                mem = ps.memory_full_info()
+                self.max_uss_kb = max(self.max_uss_kb, mem.uss // 1024)
+                self.max_pss_kb = max(self.max_pss_kb, getattr(mem, "pss", 0) // 1024)
+            else:
+                mem = ps.memory_info()
+            self.max_rss_kb = max(self.max_rss_kb, mem.rss // 1024)
+            cpu = ps.cpu_times()
+            self.cpu_s = cpu.user + cpu.system
+        except (psutil.Error, OSError):
+            pass  # gone: memory and CPU are a report, not a requirement
 
     def tail(self, lines: int = 15) -> str:
         try:
@@ -76,6 +92,27 @@ class ProcessGroup:
     run_dir: Path
     log: LogConfig = LogConfig()
     procs: list[Proc] = field(default_factory=list)
+    zygote: Zygote | None = None  # the fork server, where the supervisor started one
+    forker: Proc | None = None  # the fork server's process, sampled with the others
+
+    def start_zygote(self) -> str | None:
+        """Fork every later process from one pre-warmed Python (``ops.zygote``); None when
+        started, else why not (the processes then start as fresh interpreters)."""
+        try:
+            self.zygote = Zygote(self.run_dir / "logs" / "zygote.log", self._env())
+        except (ZygoteError, OSError) as exc:
+            return str(exc)
+        self.forker = Proc("zygote", self.zygote.proc, self.zygote.log)
+        return None
+
+    def sample_all(self) -> None:
+        """Memory and CPU of every current process and of the fork server."""
+        for p in [*self.current(), *([self.forker] if self.forker else [])]:
+            p.sample_rss()
+
+    def _env(self) -> dict[str, str]:
+        # the child arms Linux's parent-death signal against this pid (dfcoa_net.cli)
+        return {**os.environ, "DFCOA_PARENT_PID": str(os.getpid())}
 
     def start(self, name: str, args: list[str], expected_exit: bool = False,
               nice: int = 0) -> Proc:
@@ -91,12 +128,21 @@ class ProcessGroup:
             fh.flush()
         log_opts = ["--log-level", self.log.level, *(["--log-json"] if self.log.json_lines
                                                      else [])]
-        # the child arms Linux's parent-death signal against this pid (dfcoa_net.cli)
-        env = {**os.environ, "DFCOA_PARENT_PID": str(os.getpid())}
-        popen = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", *log_opts, *args],
-                                 stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                 env=env)
-        fh.close()  # the child holds its own descriptor
+        popen = None
+        if self.zygote is not None:
+            fh.close()  # the child appends to it
+            try:
+                popen = self.zygote.spawn([*log_opts, *args], log, self._env())
+            except ZygoteError as exc:  # a fresh interpreter still does the job, slower
+                self.zygote = None
+                with log.open("a") as note:
+                    note.write(f"(fork server gone: {exc}; started as a new interpreter)\n")
+                fh = log.open("a")
+        if popen is None:
+            popen = subprocess.Popen([sys.executable, "-m", "dfcoa_net.cli", *log_opts, *args],
+                                     stdout=fh, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, env=self._env())
+            fh.close()  # the child holds its own descriptor
         if nice:
             try:  # off the control loop's critical path: let the loop's processes run first
                 os.setpriority(os.PRIO_PROCESS, popen.pid, nice)
@@ -122,6 +168,9 @@ class ProcessGroup:
             if p.popen.poll() is None:
                 p.popen.send_signal(signal.SIGCONT)  # a frozen process cannot stop itself
             self.stop(p, timeout_s)
+        if self.zygote is not None:
+            self.zygote.close()
+            self.zygote = None
 
     def failed(self) -> Proc | None:
         """A current process that exited when it should not have, or with an error."""

@@ -209,6 +209,8 @@ class Supervisor:
         took = warm_kernels()
         if took > 2.0:
             self.echo(f"compiled the numba kernels in {took:.1f} s (cached from now on)")
+        if self.policy.fork_server and (why := self.group.start_zygote()) is not None:
+            self.echo(f"warning: no fork server ({why}); every process imports on its own")
         return None
 
     def wait_for_ready(self) -> int | None:
@@ -293,8 +295,7 @@ class Supervisor:
             if self.world is None and all(p.popen.poll() is not None for p in workers):
                 return 0
             if time.monotonic() >= next_sample:
-                for p in self.group.current():
-                    p.sample_rss()
+                self.group.sample_all()
                 next_sample = time.monotonic() + 0.5
             if self.on_poll is not None:
                 self.on_poll(self)

@@ -89,6 +89,9 @@ def schema_json(kind: str) -> bytes:
                       sort_keys=True).encode()
 
 
+_MAX_NS = 2**63 - 1
+
+
 class _Spool:
     """The stream the MCAP writer writes to: records gather in memory and reach the file only
     whole, at ``flush``; a flush that fails (a full disk) is cut back to the last whole record,
@@ -170,8 +173,10 @@ class McapLog:
         self._add(topic, enc.data, log_time_ns, publish_time_ns)
 
     def _add(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None):
-        self._w.add_message(self._channels[topic], log_time_ns, data,
-                            log_time_ns if publish_time_ns is None else publish_time_ns)
+        # MCAP times are unsigned 64-bit: a time outside would break the chunk it is in
+        log_ns = min(max(int(log_time_ns), 0), _MAX_NS)
+        pub_ns = log_ns if publish_time_ns is None else min(max(int(publish_time_ns), 0), _MAX_NS)
+        self._w.add_message(self._channels[topic], log_ns, data, pub_ns)
         self._n += 1
         if self._n % self._flush_every == 0:
             self._fh.flush()

@@ -121,14 +121,23 @@ class FleetScene:
         self._vl: dict[int, object] = {}  # VL state by tick, until the truth of its tick
         self._plan: bytes | None = None
         self.t_ns = 0  # the newest simulated time seen
+        # the last tick a mission can have, with the freshness horizon's slack: beyond it a
+        # message is forged or broken, and drawn nowhere
+        self.last_tick = sc.n_ticks + 100
 
     def time_ns(self, tick: int) -> int:
         return int(round(tick * self.dt_s * 1e9))
 
-    def log_time_ns(self, msg) -> int:
-        """A message's simulated time: its tick's, else the newest seen (a plan, telemetry)."""
+    def plausible(self, msg) -> bool:
+        """A tick the mission can have (a forged far-future tick is no time to draw at)."""
         tick = getattr(msg, "tick", None)
-        if isinstance(tick, int) and tick >= 0:
+        return not isinstance(tick, int) or 0 <= tick <= self.last_tick
+
+    def log_time_ns(self, msg) -> int:
+        """A message's simulated time: its tick's, else the newest seen (a plan, telemetry,
+        a tick beyond the mission)."""
+        tick = getattr(msg, "tick", None)
+        if isinstance(tick, int) and 0 <= tick <= self.last_tick:
             self.t_ns = max(self.t_ns, self.time_ns(tick))
             return self.time_ns(tick)
         return self.t_ns
@@ -158,6 +167,8 @@ class FleetScene:
 
     # ------------------------------------------------------------------ messages
     def on(self, kind: str, msg) -> list[tuple[str, object, int]]:
+        if not self.plausible(msg):
+            return []
         t_ns = self.log_time_ns(msg)
         match kind:
             case "truth":

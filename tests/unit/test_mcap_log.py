@@ -76,3 +76,13 @@ def test_the_event_schema_matches_an_event():
     assert schema["properties"]["tick"]["type"] == "integer"
     assert json.loads(schema_json("sensors"))["properties"]["ranges_m"]["properties"][
         "dtype"] == {"const": "<f4"}
+
+
+def test_a_time_out_of_range_is_clamped_not_a_broken_file(tmp_path):
+    path = tmp_path / "run.mcap"
+    log = McapLog(path)
+    p = messages.encode(Clock(3, 0.3))
+    log.write("dfcoa/t/world/clock", "clock", p, 2**70, -5)
+    log.write("dfcoa/t/world/clock", "clock", p, -1)
+    log.close()
+    assert [g[2] for g in read_messages(path)] == [2**63 - 1, 0]

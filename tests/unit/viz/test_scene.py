@@ -103,3 +103,11 @@ def test_thirty_two_robots_get_thirty_two_distinct_colours():
     gaps = [max(abs(a - b) for a, b in zip(colours[i], colours[i + 1], strict=True))
             for i in range(31)]
     assert min(gaps) > 0.1  # neighbours in the list are not near-twins
+
+
+def test_a_tick_beyond_the_mission_is_drawn_nowhere_and_moves_no_clock():
+    scene, sc = _scene()
+    far = 2**62  # a forged frame (the hostile test sends such)
+    frame = SensorFrame(1, far, 0.0, 0.0, 0.1, np.ones(4, np.float32), np.zeros(3), np.zeros(2))
+    assert scene.on("sensors", frame) == [] and scene.t_ns == 0
+    assert scene.log_time_ns(frame) == 0
