@@ -408,7 +408,8 @@ def run_fleet(req: RunRequest, echo: Callable[[str], None] = print,
 
 def _nothing_recorded(run_dir: Path) -> bool:
     files = [p for p in run_dir.rglob("*") if p.is_file()] if run_dir.is_dir() else []
-    return sorted(p.name for p in files) in (["scenario.toml"], ["fleet.json", "scenario.toml"])
+    said = [p.name for p in files if p.name != "zygote.log" or p.stat().st_size]  # silent server
+    return sorted(said) in (["scenario.toml"], ["fleet.json", "scenario.toml"])
 
 
 __all__ = ["FleetResult", "Mode", "RunRequest", "run_fleet"]
