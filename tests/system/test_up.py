@@ -95,10 +95,10 @@ def test_lockstep_up_equals_simulate(scenario, links, tmp_path):
     assert n >= 4 * a["ticks"] - 8  # every agent's answer to every tick (the last may miss)
     assert a["latency_ms"]["p99"] == pytest.approx(total.get_value_at_percentile(99) / 1000)
     assert a["latency_ms"]["max"] == pytest.approx(total.get_max_value() / 1000)
-    # every process ran as its own OS process, each with its log
+    # every process ran as its own OS process, each with its log, forked from the fork server
     logs = sorted(p.stem for p in (tmp_path / "up" / "logs").glob("*.log"))
     assert logs == ["agent1", "agent2", "agent3", "agent4", "leader", "recorder", "router",
-                    "world"]
+                    "world", "zygote"]
     # (the decentralisation invariant is asked of the router: test_decentralisation.py)
     assert (tmp_path / "up" / "plots" / "trajectories.png").exists()
     # the recording in Foxglove's schemas: every message decodes with the schema in the file,
@@ -178,7 +178,7 @@ def test_two_hosts_two_linked_routers_over_mutual_tls(tmp_path):
         a.stop()
     assert linked == {a_tls}
     assert sorted(p.stem for p in (tmp_path / "host2" / "logs").glob("*.log")) == [
-        "agent1", "agent2", "agent3", "agent4"]
+        "agent1", "agent2", "agent3", "agent4", "zygote"]
     sim = run_cli("simulate", "scenario1", "--out", str(tmp_path / "sim"), "--no-plots",
                   cwd=tmp_path)
     assert sim.returncode == 0
