@@ -144,9 +144,8 @@ class Zygote:
 # ---------------------------------------------------------------------- the server side
 def _preload() -> None:
     """Everything a fleet's processes import, and every kernel loaded from numba's cache."""
-    import zenoh  # noqa: F401 - the library only: no session, no runtime yet
-
     import dfcoa_net.cli  # noqa: F401 - every command
+    import dfcoa_net.net.session  # noqa: F401 - zenoh, the library only: no session yet
     from dfcoa_net.agents import process as _agent  # noqa: F401
     from dfcoa_net.fleet import warm_kernels
     from dfcoa_net.leader import process as _leader  # noqa: F401

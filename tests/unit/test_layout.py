@@ -27,7 +27,7 @@ ALGORITHMS = ("dfcoa_net.planning", "dfcoa_net.control", "dfcoa_net.localization
               "dfcoa_net.metrics", "dfcoa_net.geometry", "dfcoa_net.state")
 SHELL_OR_OPS = ("zenoh", "dfcoa_net.net.session", "dfcoa_net.net.scaffold", "dfcoa_net.ops",
                 "dfcoa_net.cli", "dfcoa_net.rundir")
-ROLES = ("agents", "world", "leader", "recorder", "router")
+ROLES = ("agents", "world", "leader", "recorder", "router", "viewer")
 
 
 def _modules() -> dict[str, Path]:
