@@ -131,12 +131,17 @@ def experiment(
                                         "(see configs/experiments/).")],
     out: Annotated[Path | None, typer.Option(
         help="Output directory (default runs/<utc>-<experiment>).")] = None,
+    workers: Annotated[int, typer.Option(
+        min=1, metavar="N", help="Runs at once, each in a worker process of its own (a fleet "
+        "with its own router and name; a map sweep's simulation); the tables are the same "
+        "for any N.")] = 1,
 ) -> None:
     """Run a fault-injection sweep: every condition x seed on a fresh fleet; writes
     results.csv, results.md and results.png."""
     from dfcoa_net.loader import bundled_experiments, load_experiment
     from dfcoa_net.ops.experiment import run_experiment, summary_tables
     from dfcoa_net.ops.faults import FaultSpecError
+    from dfcoa_net.ops.workers import SweepInterrupted, SweepOptions
     from dfcoa_net.rundir.files import default_run_dir
 
     setup_logging(log_config(ctx), "supervisor", 0)
@@ -151,26 +156,39 @@ def experiment(
     except ConfigError as exc:
         raise fail(str(exc)) from exc
     out_dir = out or default_run_dir(exp.name)
-    if exp.maps is not None:  # a sweep over maps, in this process
+    opts = SweepOptions(workers=workers)
+    interrupted = False
+    if exp.maps is not None:  # a sweep over maps: simulations, in this process or workers
         from dfcoa_net.ops.mapsweep import run_map_sweep, sweep_tables
 
         try:
             rows = run_map_sweep(exp, path.parent, out_dir, progress=lambda k, n, r: console.print(
                 f"[{k}/{n}] {r['map']}, {r['agents']} agents: "
                 + ("ok" if r["success"] else f"FAIL ({r['reason']})"), highlight=False,
-                markup=False, soft_wrap=True))
+                markup=False, soft_wrap=True), opts=opts)
         except (ConfigError, MapError, ValueError) as exc:
             raise fail(str(exc)) from exc
-        console.print(*(t.rich() for t in sweep_tables(rows, terminal=True)))
-        console.print(f"results: {out_dir} (results.md, results.csv)", highlight=False)
-        raise typer.Exit(0 if all(r["success"] for r in rows) else 1)
+        except SweepInterrupted as exc:
+            rows, interrupted = exc.rows, True
+        if rows:
+            console.print(*(t.rich() for t in sweep_tables(rows, terminal=True)))
+        console.print("interrupted: no run finished" if interrupted and not rows else (
+            "interrupted: the finished runs in " if interrupted else "results: ")
+            + f"{out_dir} (results.md, results.csv)", highlight=False)
+        raise typer.Exit(130 if interrupted else 0 if all(r["success"] for r in rows) else 1)
     try:
-        rows = run_experiment(exp, path.parent, out_dir, console=console, log=log_config(ctx))
+        rows = run_experiment(exp, path.parent, out_dir, console=console, log=log_config(ctx),
+                              opts=opts)
     except (ConfigError, FaultSpecError, MapError, ValueError) as exc:
         raise fail(str(exc)) from exc
-    console.print(*(t.rich() for t in summary_tables(exp, rows)))
-    console.print(f"results: {out_dir} (results.md, results.csv, results.png)", highlight=False)
-    raise typer.Exit(1 if any(r["rc"] != 0 for r in rows) else 0)
+    except SweepInterrupted as exc:
+        rows, interrupted = exc.rows, True
+    if rows:
+        console.print(*(t.rich() for t in summary_tables(exp, rows)))
+    console.print("interrupted: no run finished" if interrupted and not rows else (
+        "interrupted: the finished runs in " if interrupted else "results: ")
+        + f"{out_dir} (results.md, results.csv, results.png)", highlight=False)
+    raise typer.Exit(130 if interrupted else 1 if any(r["rc"] != 0 for r in rows) else 0)
 
 
 @app.command()

@@ -2,28 +2,46 @@
 section 8).
 
 Every condition of the ``ExperimentConfig`` runs once per seed as a whole ``up`` run (its own
-router, processes and run directory ``OUT/<condition>/seed<k>/``), one after the other. The key
+router on a free port, its own fleet name, processes and run directory
+``OUT/<condition>/seed<k>/``): one after the other in this process, or with
+``SweepOptions.workers`` > 1 that many at once, each in a worker process of its own
+(``ops.workers``; a run starts once the one started before it has started its world). The key
 figures of each run (its metrics.json and fault table) go into one row of ``results.csv``;
 ``results.md`` holds the per-condition summary (worst case over the seeds where a bar is a worst
 case: collisions, stability, detection, rejoin) and ``results.png`` plots it. A run that fails
 is a row with its exit code, not the end of the sweep; the tables are rewritten after every
-run, so an interrupted sweep keeps what it finished. ``summary_tables`` is the same summary for
-a terminal (two narrower tables, in the style of every command's).
+run, in the sweep's order whichever finished first, so an interrupted sweep keeps what it
+finished. ``summary_tables`` is the same summary for a terminal (two narrower tables, in the
+style of every command's).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
 import json
 import math
+import os
+import sys
+import time
+from functools import partial
 from pathlib import Path
 
 from dfcoa_net.config import ExperimentConfig, LogConfig
 from dfcoa_net.loader import load_scenario, resolve_scenario
 from dfcoa_net.maps import grid_from_config
 from dfcoa_net.ops.faults import parse_fault, with_faults
+from dfcoa_net.ops.workers import (
+    Done,
+    Lost,
+    SweepInterrupted,
+    SweepOptions,
+    WorkerPool,
+    in_order,
+    run_jobs,
+)
 from dfcoa_net.rundir.files import write_atomic
 from dfcoa_net.rundir.report import fmt_value
 from dfcoa_net.tables import TextTable, align_figures
@@ -35,6 +53,10 @@ COLUMNS = ("condition", "seed", "rc", "goal_reached", "collisions", "fce_rms_m",
 _WORST_MAX = ("collisions", "detected_s", "rejoin_s", "restart_error_m", "no_leader_s",
               "takeover_s", "fce_rms_m", "fse_rms_m", "latency_p99_ms", "deadline_misses")
 _WORST_MIN = ("stability_pct", "min_inter_vehicle_m")
+# what two runs of one seed may differ in: the wall-clock figures (a lockstep answer's deadline
+# is wall time too) and where the run went; everything else of a lockstep run without process
+# or link faults follows from the seed (docs/design.md section 9), whatever --workers
+NOT_FROM_SEED = ("latency_p99_ms", "deadline_misses", "detected_s", "takeover_s", "run_dir")
 SUMMARY = ("runs", "failed", "goal_all", *COLUMNS[4:-1])  # the summary's columns after condition
 # the terminal's tables of the summary, narrow enough for 80 columns: (title, ((column,
 # header), ...))
@@ -157,13 +179,16 @@ def plot(rows: list[dict], out: Path) -> None:
 
 
 def run_experiment(exp: ExperimentConfig, base_dir: Path, out: Path, console=None,
-                   log: LogConfig | None = None) -> list[dict]:
-    """Run the sweep; returns the rows (also written to ``out``)."""
+                   log: LogConfig | None = None,
+                   opts: SweepOptions | None = None) -> list[dict]:
+    """Run the sweep; returns the rows (also written to ``out``), in the sweep's order
+    whatever ``opts.workers``. Ctrl-C stops every running fleet and raises
+    ``SweepInterrupted`` with the rows of the runs that finished (the tables hold them)."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from dfcoa_net.ops.request import resolve_request
-    from dfcoa_net.ops.supervisor import run_fleet
 
+    opts = opts or SweepOptions()
     # a bundled name, or a file beside the experiment's
     scen_path = resolve_scenario(base_dir / exp.scenario if exp.scenario.endswith(".toml")
                                  else exp.scenario)
@@ -173,29 +198,111 @@ def run_experiment(exp: ExperimentConfig, base_dir: Path, out: Path, console=Non
     if exp.duration_s is not None:
         overrides["duration_s"] = exp.duration_s
     base = base.with_overrides(**overrides)
-    plans = [(c, seed) for c in exp.conditions for seed in exp.seeds]
+    plans = list(enumerate((c, seed) for c in exp.conditions for seed in exp.seeds))
     for c in exp.conditions:  # a bad fault anywhere fails now, not an hour in
         for f in c.faults:
             parse_fault(f)
     make_out_dir(out)
-    rows: list[dict] = []
+    done: dict[int, dict] = {}
+    running: dict[int, tuple[str, float]] = {}  # what runs now: its name, when it started
+    pool = WorkerPool(partial(fleet_job, own_output=True), opts.workers) if (
+        opts.workers > 1) else None
+    if pool is not None:
+        from dfcoa_net.fleet import warm_kernels
+
+        warm_kernels()  # compiled once here, not by two workers at once
+
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/"
                   "{task.total}"), TimeElapsedColumn(), console=console) as progress:
         task = progress.add_task(exp.name, total=len(plans))
-        for cond, seed in plans:
-            progress.update(task, description=f"{exp.name}: {cond.name}, seed {seed}")
+
+        def show() -> None:
+            names = " | ".join(n for n, _ in running.values())
+            progress.update(task, description=f"{exp.name}: {names}" if names else exp.name)
+
+        def start(plan):
+            k, (cond, seed) = plan
             sc = with_faults(base.with_overrides(seed=seed), [parse_fault(f) for f in cond.faults])
             run_dir = out / _slug(cond.name) / f"seed{seed}"
+            # the fleet's name is the run's place in the sweep: no two runs share one
             req = resolve_request(sc, grid, run_dir, mode=exp.mode, speed=exp.speed,
-                                  fleet=f"{_slug(exp.name)[:40]}-{len(rows)}",
-                                  standby=cond.standby, log=log)
-            with open(run_dir / "supervisor.log", "w") as fh:
-                res = run_fleet(req, echo=lambda m, fh=fh: print(m, file=fh, flush=True))
-            rows.append(row_of(cond.name, seed, res.rc, run_dir))
-            write_tables(exp, rows, out)
+                                  fleet=f"{_slug(exp.name)[:40]}-{k}", standby=cond.standby,
+                                  log=log)
+            running[k] = (f"{cond.name}, seed {seed}", time.monotonic())
+            show()
+            if pool is None:
+                return Done(fleet_job(req))
+            return pool.submit(req, settled=lambda: _world_started(run_dir))
+
+        def finished(plan, rc) -> None:
+            k, (cond, seed) = plan
+            rc = rc.exitcode if isinstance(rc, Lost) else rc  # its worker died
+            done[k] = row_of(cond.name, seed, rc, out / _slug(cond.name) / f"seed{seed}")
+            write_tables(exp, in_order(done), out)
+            name, t0 = running.pop(k)
+            progress.console.print(f"{name}: {'ok' if rc == 0 else f'exit {rc}'} "
+                                   f"({time.monotonic() - t0:.0f} s)", highlight=False,
+                                   markup=False)
             progress.advance(task)
+            show()
+
+        try:
+            run_jobs(plans, start, finished, opts)
+        except KeyboardInterrupt as exc:
+            rows = in_order(done)
+            if rows:
+                plot(rows, out)
+            raise SweepInterrupted(rows) from exc
+        finally:
+            if pool is not None:
+                pool.close(opts.stop_timeout_s)
+    rows = in_order(done)
     plot(rows, out)
     return rows
+
+
+def fleet_job(req, own_output: bool = False) -> int | Lost:
+    """One run of a sweep: ``run_fleet`` with its output in ``RUN_DIR/supervisor.log``; an
+    interrupted run (Ctrl-C: exit 130) is ``Lost()``. ``own_output``: in a worker, this
+    process's standard output and error and its log lines go there too."""
+    from dfcoa_net.ops.supervisor import run_fleet
+
+    log = req.run_dir / "supervisor.log"
+    log.write_text("")
+    with open(log, "a") as fh, (_output_to(log, req.log) if own_output
+                                else contextlib.nullcontext()):
+        rc = run_fleet(req, echo=lambda m: print(m, file=fh, flush=True)).rc
+    return Lost() if rc == 130 else rc
+
+
+@contextlib.contextmanager
+def _output_to(path: Path, log: LogConfig):
+    from dfcoa_net.logs import setup_logging
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    with open(path, "a") as fh:
+        os.dup2(fh.fileno(), 1)
+        os.dup2(fh.fileno(), 2)
+    setup_logging(log, "supervisor", 0)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        for fd, old in zip((1, 2), saved, strict=True):
+            os.dup2(old, fd)
+            os.close(old)
+
+
+def _world_started(run_dir: Path) -> bool:
+    """The run's supervisor has started its world (``fleet.json``): its router listens, so
+    the next run's router cannot pick the same free port, and its start-up is over."""
+    try:
+        return "world" in json.loads((run_dir / "fleet.json").read_text())["processes"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
 
 
 def make_out_dir(out: Path) -> None:

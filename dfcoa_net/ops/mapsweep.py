@@ -3,10 +3,12 @@ section 8, "Map sweeps").
 
 The maps are every ROS map of a folder, MovingAI maps scaled to metres, and seeded random
 obstacle fields (``dfcoa_net.mapgen``). On each, with each fleet size, the base scenario runs
-in one process (the ``simulate`` engine) into ``OUT/<map>/<n>a/``. A random field's fleet
-starts near its lower-left corner and ends near the upper-right one (``field_start_goal``); on
-other maps, the start and goal are the farthest pair of points that ``mapgen.start_and_goal``
-finds with room for the formation (a map too small for it gets the formation shrunk).
+with the ``simulate`` engine into ``OUT/<map>/<n>a/``: in this process, or with
+``SweepOptions.workers`` > 1 in that many worker processes (``ops.workers``), with the same
+rows. A random field's fleet starts near its lower-left corner and ends near the upper-right
+one (``field_start_goal``); on other maps, the start and goal are the farthest pair of points
+that ``mapgen.start_and_goal`` finds with room for the formation (a map too small for it gets
+the formation shrunk).
 
 A run succeeds when the formation reached the goal, with no collision and no agent stuck. A
 map where no start fits, or where the leader finds no path, is a row with its reason, not the
@@ -32,6 +34,15 @@ from dfcoa_net.loader import format_validation_error, load_scenario, resolve_sce
 from dfcoa_net.mapgen import field_start_goal, random_field, start_and_goal
 from dfcoa_net.maps import MapError, grid_from_config
 from dfcoa_net.ops.experiment import make_out_dir
+from dfcoa_net.ops.workers import (
+    Done,
+    Lost,
+    SweepInterrupted,
+    SweepOptions,
+    WorkerPool,
+    in_order,
+    run_jobs,
+)
 from dfcoa_net.rundir.files import write_atomic
 from dfcoa_net.tables import TextTable, align_figures
 
@@ -183,9 +194,14 @@ def _write(out: Path, rows: list[dict]) -> None:
                  + "\n")
 
 
-def run_map_sweep(exp: ExperimentConfig, base_dir: Path, out: Path, progress=None) -> list[dict]:
-    from dfcoa_net.rundir.outputs import simulate_to_dir
-
+def run_map_sweep(exp: ExperimentConfig, base_dir: Path, out: Path, progress=None,
+                  opts: SweepOptions | None = None) -> list[dict]:
+    """Run the sweep; returns the rows (also written to ``out``) in the sweep's order. With
+    ``opts.workers`` > 1 the simulations run in that many worker processes; each run's
+    scenario (start, goal, a shrunk formation: one random stream through the sweep) is made
+    here in order, so the rows are the same for any number. Ctrl-C raises
+    ``SweepInterrupted`` with the finished rows."""
+    opts = opts or SweepOptions()
     path = resolve_scenario(exp.scenario) if not (base_dir / exp.scenario).exists() else (
         base_dir / exp.scenario)
     base, _ = load_scenario(path)
@@ -196,22 +212,51 @@ def run_map_sweep(exp: ExperimentConfig, base_dir: Path, out: Path, progress=Non
                                                          **exp.maps.overrides})
     except ValidationError as exc:
         raise ValueError(format_validation_error("[maps] overrides", exc)) from None
-    maps = map_set(exp, base_dir)
-    rows: list[dict] = []
+    plans = list(enumerate((group, name, cfg, n) for group, name, cfg in map_set(exp, base_dir)
+                           for n in exp.maps.agents))
+    done: dict[int, dict] = {}
     rng = np.random.default_rng(exp.seeds[0] + 1)
     make_out_dir(out)
-    total = len(maps) * len(exp.maps.agents)
-    for group, name, cfg in maps:
-        for n in exp.maps.agents:
-            run_dir = out / name / f"{n}a"
-            try:
-                sc = scenario_on(base, group, cfg, n, rng)
-                grid = grid_from_config(sc.map)
-                m = simulate_to_dir(sc, grid, run_dir, plots=False, console=None, quiet=True)
-                rows.append(_row(group, name, n, run_dir, m))
-            except (StartPoseError, PlanningError, MapError, ValueError) as exc:
-                rows.append(_row(group, name, n, run_dir, None, str(exc).split(": ", 1)[-1]))
-            _write(out, rows)
-            if progress is not None:
-                progress(len(rows), total, rows[-1])
-    return rows
+    pool = WorkerPool(map_run, opts.workers) if opts.workers > 1 else None
+
+    def start(plan):
+        _k, (group, name, cfg, n) = plan
+        run_dir = out / name / f"{n}a"
+        try:
+            job = (group, name, n, scenario_on(base, group, cfg, n, rng), run_dir)
+        except (StartPoseError, PlanningError, MapError, ValueError) as exc:
+            return Done(_row(group, name, n, run_dir, None, str(exc).split(": ", 1)[-1]))
+        return Done(map_run(job)) if pool is None else pool.submit(job)
+
+    def finished(plan, row) -> None:
+        k, (group, name, _cfg, n) = plan
+        if isinstance(row, Lost):
+            row = _row(group, name, n, out / name / f"{n}a", None,
+                       f"its worker process exited with {row.exitcode}")
+        done[k] = row
+        _write(out, in_order(done))
+        if progress is not None:
+            progress(len(done), len(plans), row)
+
+    try:
+        run_jobs(plans, start, finished, opts)
+    except KeyboardInterrupt as exc:
+        raise SweepInterrupted(in_order(done)) from exc
+    finally:
+        if pool is not None:
+            pool.close(opts.stop_timeout_s)
+    return in_order(done)
+
+
+def map_run(job: tuple) -> dict:
+    """One run of the sweep, ``(group, name, agents, scenario, run_dir)``: the ``simulate``
+    engine into ``run_dir``; its row (a run that cannot start: the row says why)."""
+    from dfcoa_net.rundir.outputs import simulate_to_dir
+
+    group, name, n, sc, run_dir = job
+    try:
+        m = simulate_to_dir(sc, grid_from_config(sc.map), run_dir, plots=False, console=None,
+                            quiet=True)
+    except (StartPoseError, PlanningError, MapError, ValueError) as exc:
+        return _row(group, name, n, run_dir, None, str(exc).split(": ", 1)[-1])
+    return _row(group, name, n, run_dir, m)
