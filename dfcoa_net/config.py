@@ -169,10 +169,10 @@ class PlannerConfig(Strict):
     r(n) = |n - start|, which is Pohl's (1973) dynamic weighting (weight 1 - alpha/c2 at the
     start, relaxing to 1 at distance R from it).
 
-    Defaults (measured by ``dfcoa-net bench plan``): the literal goal-referenced form saves no
-    nodes for either sign of alpha; the start-referenced form with alpha = -0.5 gives about 0.44x
-    classic's nodes and 0.71x its time with paths within ~2% of shortened classic A*, so that is
-    the default. beta = 0: the obstacle term adds nodes (it is a clearance control, and the
+    Defaults (measured by ``dfcoa-net bench plan``, means over the six MovingAI maps): the
+    goal-referenced form with alpha = -0.5 gives 0.85x classic's nodes and 0.88x its kernel
+    time; the start-referenced form 0.48x and 0.63x with paths 3% shorter, so that is the
+    default. beta = 0: the obstacle term adds nodes (it is a clearance control, and the
     leader's inflation already gives the clearance).
     """
 

@@ -48,8 +48,9 @@ def _planner_error(exc: ValidationError) -> str:
 
 @bench_app.command("plan")
 def bench_plan(
-    rows: Annotated[int, typer.Option(min=1, help="Rows per MovingAI .scen file.")] = 50,
-    repeats: Annotated[int, typer.Option(min=1, help="Runs per query (fastest kept).")] = 3,
+    rows: Annotated[int, typer.Option(min=1, help="Rows per MovingAI .scen file.")] = 200,
+    repeats: Annotated[int, typer.Option(min=1, help="Timed runs per query and call, after "
+                                         "one warm-up (the median is kept).")] = 7,
     data: Annotated[Path | None, typer.Option(
         "--data", "--data-dir", show_default=False,
         help="MovingAI maps: a folder, or one .map X.map whose scenarios are X.map.scen, "
@@ -62,9 +63,11 @@ def bench_plan(
                                                     "section 5) or start (Pohl's ramp).")] = None,
     markdown: MarkdownOpt = False,
 ) -> None:
-    """Improved vs classic A* (and pyastar2d when installed) on scenario and MovingAI maps."""
+    """Improved vs classic A* (and pyastar2d when installed: whole call against whole call,
+    kernel against kernel) on MovingAI maps, and apart on the scenario maps."""
     from dfcoa_net.bench.data import DataError, movingai_maps, resolve_data
     from dfcoa_net.bench.plan import (
+        PYASTAR_NOTE,
         format_plan_bench,
         plan_tables,
         pyastar_module,
@@ -99,6 +102,8 @@ def bench_plan(
     console.print(f"improved A*: {cfg.model_dump()}", highlight=False, markup=False,
                   soft_wrap=True)
     show(plan_tables(result))
+    if any("pyastar_us" in r for r in result):
+        console.print(PYASTAR_NOTE, highlight=False, markup=False)
 
 
 @bench_app.command("mcl")

@@ -21,8 +21,10 @@ orientation does not matter here (the world wrapper in ``world.py`` handles map 
 
 from __future__ import annotations
 
+import functools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,23 +47,37 @@ _CLASSIC_KEYS = frozenset({"shorten"})
 class PlanResult:
     """One plan. ``length`` is Euclidean along ``path`` (cells); ``seconds`` covers the search,
     path reconstruction and shortening (not input checks, not the per-grid precomputation, not
-    the clearance measurement)."""
+    the clearance measurement). ``min_clearance_cells`` is measured when it is first read
+    (``clearance_of(path)``, then kept): it needs a feature transform of the whole grid, which
+    costs several plans' time on a large map, so a caller that only wants the path does not
+    pay for it. (``clearance_of`` is the planner's ``clearance``: a result keeps its planner's
+    arrays alive.)"""
 
     path: list[Cell]
     length: float
     expanded: int
     seconds: float
     found: bool
-    min_clearance_cells: float
     method: str = "classic"
     saw_goal: bool = field(default=False)  # improved: ended by the line-of-sight early exit
+    clearance_of: Callable[[list[Cell]], float] | None = field(default=None, repr=False,
+                                                                compare=False)
+
+    @functools.cached_property
+    def min_clearance_cells(self) -> float:
+        """Minimum distance (cells) from the path to a blocked cell centre (``GridPlanner.
+        clearance``); NaN without a path."""
+        if not self.found or self.clearance_of is None:
+            return math.nan
+        return float(self.clearance_of(self.path))
 
 
 def path_length(path: list[Cell] | np.ndarray) -> float:
     p = np.asarray(path, dtype=float).reshape(-1, 2)
     if len(p) < 2:
         return 0.0
-    return float(np.hypot(*(p[1:] - p[:-1]).T).sum())
+    d = p[1:] - p[:-1]
+    return float(np.hypot(d[:, 0], d[:, 1]).sum())
 
 
 class GridPlanner:
@@ -78,10 +94,8 @@ class GridPlanner:
         self.resolution_m = float(resolution_m)
         self.rows, self.cols = self.blocked.shape
         self.width = self.cols + 2  # padded: one blocked ring removes bounds checks
-        pad = np.pad(~self.blocked, 1, constant_values=False)
-        self._free_pad = pad
-        self._free = np.ascontiguousarray(pad, dtype=np.uint8).ravel()
-        self._moves = kernels.move_mask(self._free, self.width)
+        # the padded flat free mask (uint8) and its move mask, in one compiled pass
+        self._free, self._moves = kernels.prepare(self.blocked)
         self._penalties: dict[tuple, np.ndarray] = {}
         self._features: np.ndarray | None = None
         self._no_penalty = np.empty(0, dtype=np.float64)
@@ -128,8 +142,9 @@ class GridPlanner:
         if len(p) == 0:
             return math.nan
         if self._features is None:
+            free_pad = self._free.reshape(self.rows + 2, self.width).astype(bool)
             self._features = ndimage.distance_transform_edt(
-                self._free_pad, return_distances=False, return_indices=True).astype(np.float64)
+                free_pad, return_distances=False, return_indices=True).astype(np.float64)
         pts = sample_polyline(p, step_cells) + 1.0  # padded frame (col, row)
         return float(kernels.nearest_feature_distance(pts, self._features[0],
                                                       self._features[1]))
@@ -147,9 +162,15 @@ class GridPlanner:
             raise ValueError(f"{what} (col={c}, row={r}) is on a blocked cell")
         return (r + 1) * self.width + (c + 1)
 
-    def _cells(self, nodes: np.ndarray) -> list[Cell]:
+    def _cells(self, nodes: np.ndarray) -> tuple[list[Cell], np.ndarray]:
+        """The path as (col, row) cells, and as a (K, 2) float array of the same cells."""
         rows, cols = np.divmod(nodes, self.width)
-        return list(zip((cols - 1).tolist(), (rows - 1).tolist(), strict=True))
+        rows -= 1  # the padded frame's first row and column are the padding
+        cols -= 1
+        xy = np.empty((len(nodes), 2))
+        xy[:, 0] = cols
+        xy[:, 1] = rows
+        return list(zip(cols.tolist(), rows.tolist(), strict=True)), xy
 
     def visible(self, a: Cell, b: Cell) -> bool:
         """Line of sight between two free cells (supercover, no corner cutting)."""
@@ -163,8 +184,9 @@ class GridPlanner:
         return bool(kernels.segments_visible(self._free, self.width, nodes))
 
     # ------------------------------------------------------------------ planning
-    def plan(self, start: Cell, goal: Cell, method: str = "classic", **params) -> PlanResult:
-        """Plan from ``start`` to ``goal`` (cells). See ``plan`` for the parameters."""
+    def search_args(self, start: Cell, goal: Cell, method: str = "classic", **params) -> tuple:
+        """The arguments of one plan's compiled search: ``kernels.search(*args)`` is the search
+        alone (no checks, no conversions), what ``dfcoa-net bench plan`` times as the kernel."""
         s = self._node(start, "start")
         g = self._node(goal, "goal")
         if method == "classic":
@@ -181,18 +203,20 @@ class GridPlanner:
             ref = s if p["weight_from"] == "start" else g
         else:
             raise ValueError(f"method must be 'classic' or 'improved', got {method!r}")
+        return (self._free, self._moves, self.width, s, g, alpha_c2, penalty, in_g, los,
+                shorten, ref)
 
+    def plan(self, start: Cell, goal: Cell, method: str = "classic", **params) -> PlanResult:
+        """Plan from ``start`` to ``goal`` (cells). See ``plan`` for the parameters."""
+        args = self.search_args(start, goal, method, **params)
         t0 = time.perf_counter()
-        nodes, expanded, code = kernels.search(self._free, self._moves, self.width, s, g,
-                                               alpha_c2, penalty, in_g, los, shorten, ref)
-        path = self._cells(nodes)
+        nodes, expanded, code = kernels.search(*args)
+        path, xy = self._cells(nodes)
         seconds = time.perf_counter() - t0
-
-        found = code != kernels.NOT_FOUND
         return PlanResult(
-            path=path, length=path_length(path), expanded=int(expanded), seconds=seconds,
-            found=found, min_clearance_cells=self.clearance(path) if found else math.nan,
-            method=method, saw_goal=code == kernels.SAW_GOAL,
+            path=path, length=path_length(xy), expanded=int(expanded), seconds=seconds,
+            found=code != kernels.NOT_FOUND, method=method, saw_goal=code == kernels.SAW_GOAL,
+            clearance_of=self.clearance,
         )
 
 
@@ -205,7 +229,7 @@ def _check_keys(params: dict, allowed: frozenset, method: str) -> None:
 
 def improved_params(params: dict, resolution_m: float = 1.0) -> dict:
     """Resolve improved-A* parameters: PlannerConfig defaults, metres converted to cells."""
-    d = PlannerConfig()
+    d = _defaults()
     res = float(resolution_m)
     out = {
         "alpha": float(params.get("alpha", d.alpha)),
@@ -231,6 +255,12 @@ def improved_params(params: dict, resolution_m: float = 1.0) -> dict:
     if out["beta"] < 0 or out["influence_radius_cells"] < 0 or out["eps_cells"] <= 0:
         raise ValueError("beta and influence radius must be >= 0 and eps > 0")
     return out
+
+
+@functools.cache
+def _defaults() -> PlannerConfig:
+    """``PlannerConfig()``, built once (a pydantic model costs a plan's time on a small map)."""
+    return PlannerConfig()
 
 
 def sample_polyline(p: np.ndarray, step: float) -> np.ndarray:

@@ -72,22 +72,45 @@ def _pop(hk, hn, size):
 @njit(cache=True)
 def move_mask(free, width):
     """Per padded node, bit k set when move k (order of ``_DROW``/``_DCOL``) is allowed: the
-    target is free and, for a diagonal, both orthogonal neighbours are free (no corner cutting).
-    Precomputing it once per grid saves three lookups per diagonal in the search loop."""
-    n = free.shape[0]
-    out = np.zeros(n, dtype=np.uint8)
-    for node in range(width, n - width):
-        if free[node] == 0:
-            continue
-        m = 0
-        for k in range(8):
-            if free[node + _DROW[k] * width + _DCOL[k]] == 0:
-                continue
-            if k < 4 and (free[node + _DROW[k] * width] == 0 or free[node + _DCOL[k]] == 0):
-                continue
-            m |= 1 << k
-        out[node] = m
+    node and the target are free and, for a diagonal, both orthogonal neighbours are free (no
+    corner cutting). Precomputing it once per grid saves three lookups per diagonal in the
+    search loop. ``free`` holds 0 or 1 (C-contiguous). The loop runs along rows without a
+    branch, so it vectorises: it is part of every one-shot ``plan``."""
+    out = np.zeros(free.shape[0], dtype=np.uint8)
+    f2 = free.reshape(free.shape[0] // width, width)
+    o2 = out.reshape(free.shape[0] // width, width)
+    for r in range(1, f2.shape[0] - 1):  # the padding ring is blocked: no moves
+        above = f2[r - 1]
+        row = f2[r]
+        below = f2[r + 1]
+        o = o2[r]
+        for c in range(1, width - 1):
+            up = above[c]
+            down = below[c]
+            left = row[c - 1]
+            right = row[c + 1]
+            m = ((above[c - 1] & up & left)
+                 | ((above[c + 1] & up & right) << 1)
+                 | ((below[c - 1] & down & left) << 2)
+                 | ((below[c + 1] & down & right) << 3)
+                 | (up << 4) | (down << 5) | (left << 6) | (right << 7))
+            o[c] = m * row[c]
     return out
+
+
+@njit(cache=True)
+def prepare(blocked):
+    """The padded flat free mask (uint8: 1 free, 0 blocked, one blocked ring around
+    ``blocked`` [row, col]) and its ``move_mask``: a ``GridPlanner``'s per-grid arrays."""
+    rows, cols = blocked.shape
+    free = np.zeros((rows + 2) * (cols + 2), dtype=np.uint8)
+    f2 = free.reshape(rows + 2, cols + 2)
+    for r in range(rows):
+        dst = f2[r + 1]
+        src = blocked[r]
+        for c in range(cols):
+            dst[c + 1] = not src[c]
+    return free, move_mask(free, cols + 2)
 
 
 @njit(cache=True)

@@ -28,15 +28,18 @@ def test_a_single_map_prints_its_tables(shared_data):
                               str(shared_data / "movingai" / "maze-32-32-2.map"), *QUICK])
     assert res.exit_code == 0, res.output
     words = " ".join(res.output.split())  # a title may wrap above a narrow table
-    for title in ("nodes expanded per plan", "time per plan, µs", "path length, cells",
-                  "min clearance along the path, cells"):
-        assert title in words
+    for part in ("MovingAI maps", "scenario maps"):
+        for title in ("nodes expanded per plan", "whole call against whole call, µs per plan",
+                      "kernel against kernel, µs per plan", "path length, cells",
+                      "min clearance along the path, cells"):
+            assert f"{part}: {title}" in words
     rows = [ln for ln in res.output.splitlines() if ln.startswith("│")]
-    assert [r.split("│")[1].strip() for r in rows[:3]] == ["maze-32-32-2", "scenario1",
-                                                          "scenario2"]
-    assert len(rows) == 4 * 3  # only that map (and the two scenario maps), in every table
-    assert "pyastar2d" not in res.output.split("Mean over maps")[0].split("improved A*")[1]
-    assert "Mean over maps: nodes i/c" in res.output
+    names = [r.split("│")[1].strip() for r in rows]
+    # the MovingAI map in its five tables, then the two scenario maps in theirs
+    assert names == ["maze-32-32-2"] * 5 + ["scenario1", "scenario2"] * 5
+    assert "pyastar2d" not in words.split("Mean over")[0].split("improved A*")[1]
+    assert "Mean over the 1 MovingAI map of the per-map ratios: nodes i/c" in words
+    assert "pyastar2d solves an easier problem" not in words  # it did not run
 
 
 def test_movingai_naming_in_a_folder_and_a_note_for_a_map_without(shared_data, tmp_path):

@@ -81,13 +81,17 @@ def test_plan_tables_leave_out_pyastar_when_it_did_not_run():
                weight_from="start", plans=50, field_ms=0.0, classic_opt_err=4.7e-9,
                classic_nodes=81.0, improved_nodes=43.0, classic_us=14.5, improved_us=11.8,
                classic_len=21.25, improved_len=20.79, classic_clear=1.0, improved_clear=0.8,
-               nodes_ratio=0.533, time_ratio=0.813, len_ratio=0.977)
+               nodes_ratio=0.533, time_ratio=0.813, len_ratio=0.977, whole_us=30.2)
     tables = plan_tables([row])
-    assert [t.title for t in tables] == ["nodes expanded per plan", "time per plan, µs",
-                                         "path length, cells",
-                                         "min clearance along the path, cells"]
-    assert all("pyastar2d" not in t.columns for t in tables)
-    assert tables[1].rows == [("room-32-32-4", "14.5", "11.8", "0.813")]
+    assert [t.title for t in tables] == [
+        f"MovingAI maps: {t}" for t in ("nodes expanded per plan",
+                                        "whole call against whole call, µs per plan",
+                                        "kernel against kernel, µs per plan",
+                                        "path length, cells",
+                                        "min clearance along the path, cells")]
+    assert all("pyastar2d" not in t.columns and "i/pyastar2d" not in t.columns for t in tables)
+    assert tables[1].rows == [("room-32-32-4", "30.2")]
+    assert tables[2].rows == [("room-32-32-4", "14.5", "11.8", "0.813")]
     assert tables[-1].caption == format_plan_bench([row]).splitlines()[-1]
     assert _body(_text(tables))[0] == ["room-32-32-4", "32x32", "50", "81", "43", "0.533",
                                        "0.0"]

@@ -24,5 +24,7 @@ def test_bench_rows_and_table(shared_data):
         assert r["improved_len"] <= 1.1 * r["classic_len"]
         assert r["improved_nodes"] > 0 and r["classic_nodes"] > 0
     table = format_plan_bench(rows)
-    assert table.startswith("| map |") and "room-32-32-4" in table and "walled" in table
-    assert "Mean over maps" in table
+    assert table.startswith("MovingAI maps (1;") and "\n| map |" in table
+    assert "room-32-32-4" in table and "walled" in table
+    assert "Mean over the 1 MovingAI map of" in table
+    assert table.index("room-32-32-4 |") < table.index("scenario maps") < table.index("walled |")
