@@ -206,10 +206,12 @@ class Supervisor:
                       f"that reaches {self.endpoint} can read and write every topic")
         if self.req.connect is None:  # what the router this run starts enforces
             self.security.write_router_config(self.req.run_dir, self.req.fleet, self.endpoint)
-        took = warm_kernels()
+        # the fork server loads (a first run: compiles) the kernels once for every process
+        why = self.group.start_zygote() if self.policy.fork_server else "fork_server = false"
+        took = warm_kernels() if why else self.group.zygote.preload_s
         if took > 2.0:
             self.echo(f"compiled the numba kernels in {took:.1f} s (cached from now on)")
-        if self.policy.fork_server and (why := self.group.start_zygote()) is not None:
+        if why and self.policy.fork_server:
             self.echo(f"warning: no fork server ({why}); every process imports on its own")
         return None
 

@@ -85,7 +85,7 @@ class ForkedProc:
 class Zygote:
     """The supervisor's side: start the fork server, ask it for children, close it."""
 
-    def __init__(self, log: Path, env: dict[str, str], ready_timeout_s: float = 120.0):
+    def __init__(self, log: Path, env: dict[str, str], ready_timeout_s: float = 600.0):
         if not sys.platform.startswith("linux"):
             raise ZygoteError("the fork server needs Linux (a child subreaper)")
         libc = ctypes.CDLL(None, use_errno=True)
@@ -109,9 +109,11 @@ class Zygote:
             reason = str(exc)
         else:
             reason = "it exited"
-        if line.strip() != b"ready":
+        word, _, took = line.strip().partition(b" ")
+        if word != b"ready":
             self.close()
             raise ZygoteError(f"the fork server did not start ({reason}): see {log}")
+        self.preload_s = float(took or 0.0)  # its imports and kernels (a first run compiles)
         self.sock.settimeout(30.0)
 
     def spawn(self, argv: list[str], log: Path, env: dict[str, str]) -> ForkedProc:
@@ -232,12 +234,13 @@ def serve(fd: int) -> int:
     from dfcoa_net.cli import die_with_parent
 
     die_with_parent()
+    t0 = time.monotonic()
     _preload()
     gc.collect()
     gc.freeze()  # the children's collections leave the preloaded objects' pages alone
     conn = socket.socket(fileno=fd)
     f = conn.makefile("rwb")
-    f.write(b"ready\n")
+    f.write(f"ready {time.monotonic() - t0:.2f}\n".encode())
     f.flush()
     for line in f:
         try:
