@@ -40,7 +40,7 @@ from dfcoa_net.ops.workers import (
     SweepOptions,
     WorkerPool,
     in_order,
-    run_jobs,
+    sweep,
 )
 from dfcoa_net.rundir.files import write_atomic
 from dfcoa_net.rundir.report import fmt_value
@@ -247,16 +247,11 @@ def run_experiment(exp: ExperimentConfig, base_dir: Path, out: Path, console=Non
             show()
 
         try:
-            run_jobs(plans, start, finished, opts)
-        except KeyboardInterrupt as exc:
-            rows = in_order(done)
-            if rows:
-                plot(rows, out)
-            raise SweepInterrupted(rows) from exc
-        finally:
-            if pool is not None:
-                pool.close(opts.stop_timeout_s)
-    rows = in_order(done)
+            rows = sweep(plans, start, finished, opts, done, pool)
+        except SweepInterrupted as exc:
+            if exc.rows:
+                plot(exc.rows, out)
+            raise
     plot(rows, out)
     return rows
 

@@ -37,11 +37,10 @@ from dfcoa_net.ops.experiment import make_out_dir
 from dfcoa_net.ops.workers import (
     Done,
     Lost,
-    SweepInterrupted,
     SweepOptions,
     WorkerPool,
     in_order,
-    run_jobs,
+    sweep,
 )
 from dfcoa_net.rundir.files import write_atomic
 from dfcoa_net.tables import TextTable, align_figures
@@ -238,14 +237,7 @@ def run_map_sweep(exp: ExperimentConfig, base_dir: Path, out: Path, progress=Non
         if progress is not None:
             progress(len(done), len(plans), row)
 
-    try:
-        run_jobs(plans, start, finished, opts)
-    except KeyboardInterrupt as exc:
-        raise SweepInterrupted(in_order(done)) from exc
-    finally:
-        if pool is not None:
-            pool.close(opts.stop_timeout_s)
-    return in_order(done)
+    return sweep(plans, start, finished, opts, done, pool)
 
 
 def map_run(job: tuple) -> dict:

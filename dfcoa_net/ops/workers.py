@@ -120,6 +120,20 @@ def run_jobs(jobs: Iterable, start: Callable, on_done: Callable, opts: SweepOpti
         raise
 
 
+def sweep(jobs: Iterable, start: Callable, on_done: Callable, opts: SweepOptions,
+          done: dict[int, object], pool: WorkerPool | None) -> list:
+    """``run_jobs``, then the results ``on_done`` kept in ``done``, in the sweep's order; Ctrl-C
+    raises ``SweepInterrupted`` with those that finished. The pool (if any) is closed."""
+    try:
+        run_jobs(jobs, start, on_done, opts)
+    except KeyboardInterrupt as exc:
+        raise SweepInterrupted(in_order(done)) from exc
+    finally:
+        if pool is not None:
+            pool.close(opts.stop_timeout_s)
+    return in_order(done)
+
+
 def _stop(running: list, on_done: Callable, opts: SweepOptions) -> None:
     for _, task in running:
         task.interrupt()

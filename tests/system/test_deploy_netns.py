@@ -236,10 +236,13 @@ def _ip(*args: str) -> None:
 def netns():
     """Two network namespaces on a veth pair; the processes started in them. Teardown stops
     every process by its pid, then removes the namespaces and the veth pair."""
-    if os.geteuid() != 0:
-        pytest.skip("needs root: two network namespaces (ip netns add) stand for two hosts")
-    if shutil.which("ip") is None:
-        pytest.skip("needs the ip command (iproute2) for the network namespaces")
+    missing = ("root: two network namespaces (ip netns add) stand for two hosts"
+               if os.geteuid() != 0 else "the ip command (iproute2) for the network namespaces"
+               if shutil.which("ip") is None else None)
+    if missing and os.environ.get("CI"):  # CI runs as root: there, a missing one is a failure
+        pytest.fail(f"needs {missing}")
+    if missing:  # a developer's unprivileged checkout; CI always runs it
+        pytest.skip(f"needs {missing}")
     tag = str(os.getpid())
     names = {h: f"dfcoa-{h}-{tag}" for h in "ab"}
     veth = {h: f"df{h}{tag}" for h in "ab"}
