@@ -107,12 +107,11 @@ def simulate(scenario: Scenario | str = "scenario1", out: str | Path | None = No
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     grid = grid_from_config(sc.map)
     if out is not None:
-        from dfcoa_net.rundir.files import load_recording
         from dfcoa_net.rundir.outputs import simulate_to_dir
 
         run_dir = Path(out)
-        metrics = simulate_to_dir(sc, grid, run_dir, plots=plots, quiet=True)
-        rec = load_recording(run_dir / "arrays.npz")
+        done = simulate_to_dir(sc, grid, run_dir, plots=plots, quiet=True)
+        metrics, rec = done.metrics, done.rec
     else:
         from dfcoa_net.engine import run_simulation
 

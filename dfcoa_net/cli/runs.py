@@ -107,7 +107,7 @@ def simulate(
     from dfcoa_net.leader.core import PlanningError
     from dfcoa_net.rundir.animate import GifOptions
     from dfcoa_net.rundir.files import default_run_dir
-    from dfcoa_net.rundir.outputs import recorded_notes, simulate_to_dir
+    from dfcoa_net.rundir.outputs import simulate_to_dir
     from dfcoa_net.rundir.report import console_table
 
     try:  # bad GIF options fail before the run, as any bad input does
@@ -124,11 +124,12 @@ def simulate(
                           highlight=False, soft_wrap=True)
     run_dir = out or default_run_dir(sc.name)
     try:
-        metrics = simulate_to_dir(sc, grid, run_dir, plots=plots, console=console)
+        done = simulate_to_dir(sc, grid, run_dir, plots=plots, console=console)
     except (StartPoseError, PlanningError) as exc:
         raise fail(str(exc)) from exc
-    info = None if gif is None else _write_gif(run_dir, sc, grid, gif, gif_options)
-    console.print(console_table(metrics, recorded_notes(run_dir)))
+    metrics = done.metrics
+    info = None if gif is None else _write_gif(done.rec, sc, grid, gif, gif_options)
+    console.print(console_table(metrics, done.notes))
     console.print(f"run directory: {run_dir}", highlight=False)
     if info is not None:
         console.print(f"gif: {info.path} ({info.frames} frames, {info.width_px}x"
@@ -142,14 +143,12 @@ def simulate(
         raise typer.Exit(1)
 
 
-def _write_gif(run_dir: Path, sc, grid, path: Path, options):
+def _write_gif(rec, sc, grid, path: Path, options):
     """The run's animation into ``path``, with a progress bar; its ``GifInfo``."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from dfcoa_net.rundir.animate import render_gif
-    from dfcoa_net.rundir.files import load_recording
 
-    rec = load_recording(run_dir / "arrays.npz")
     with Progress(TextColumn("[bold]gif[/bold] frames"), BarColumn(), MofNCompleteColumn(),
                   TimeElapsedColumn(), console=console) as bar:
         task = bar.add_task("gif", total=None)
@@ -161,14 +160,14 @@ def _write_gif(run_dir: Path, sc, grid, path: Path, options):
 @app.command()
 def report(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> None:
     """Rebuild metrics.json, report.md and plots/ of a run directory from its recording."""
-    from dfcoa_net.rundir.outputs import rebuild_report, recorded_notes
+    from dfcoa_net.rundir.outputs import rebuild_report
     from dfcoa_net.rundir.report import console_table
 
     try:
-        metrics = rebuild_report(run_dir)
+        done = rebuild_report(run_dir)
     except FileNotFoundError as exc:
         raise fail(f"{run_dir}: {exc}") from exc
-    console.print(console_table(metrics, recorded_notes(run_dir)))
+    console.print(console_table(done.metrics, done.notes))
 
 
 def _xy(text: str, what: str) -> tuple[float, float]:

@@ -248,7 +248,7 @@ def map_run(job: tuple) -> dict:
     group, name, n, sc, run_dir = job
     try:
         m = simulate_to_dir(sc, grid_from_config(sc.map), run_dir, plots=False, console=None,
-                            quiet=True)
+                            quiet=True).metrics
     except (StartPoseError, PlanningError, MapError, ValueError) as exc:
         return _row(group, name, n, run_dir, None, str(exc).split(": ", 1)[-1])
     return _row(group, name, n, run_dir, m)

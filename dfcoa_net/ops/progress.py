@@ -77,7 +77,7 @@ class UpProgress:
             sup.shell.subscribe("hdr", keys.all_telemetry(sup.shell.fleet, "hdr"), self._on_hdr)
             self._subscribed = True
         tick = sup.watch.newest_tick()
-        started = [p.name for p in sup.group.current() if p.name not in ("router", "viewer")]
+        started = sup.waited_for()
         if tick < 0:
             from dfcoa_net.ops.supervisor import token_of
 

@@ -262,18 +262,21 @@ class Supervisor:
             self.start("leader-standby")
         for i in sel.agent_ids:
             self.start(f"agent{i}")
-        if self.req.view_port is not None:
-            self.start("viewer")
+        view = self.req.view_port is not None and self.start("viewer")
         self.world = self.start("world") if "world" in sel.roles else None
         self.echo(f"fleet '{self.req.fleet}' via {self.endpoint}: " + ", ".join(
             f"{p.name} (pid {p.popen.pid})" for p in self.group.procs))
-        if self.req.view_port is not None:
+        if view:
             self.echo(f"live view: open ws://127.0.0.1:{self.req.view_port} in Foxglove")
         return None
 
+    def waited_for(self) -> list[str]:
+        """What the start-up waits for: not the router (of no fleet), nor the live view."""
+        return [p.name for p in self.group.current() if p.name not in ("router", "viewer")]
+
     def _wait_tokens(self) -> int | None:
         """Every process started here has declared its token, and the world (if here) ticks."""
-        names = [p.name for p in self.group.current() if p.name not in ("router", "viewer")]
+        names = self.waited_for()
         if not self._wait(lambda: all(self.watch.has(*token_of(n)) for n in names) and (
                 self.world is None or self.watch.newest_tick() >= 0
                 or self.world.popen.poll() is not None)):

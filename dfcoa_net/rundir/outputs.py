@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from dfcoa_net.config import Scenario
@@ -31,26 +32,38 @@ INSECURE_NOTE = ("## Security\n\nThis fleet ran with `--insecure`: no credential
                  "every topic (docs/design.md section 13).\n")
 
 
+@dataclass(frozen=True)
+class RunOutputs:
+    """What a run directory was written from: its figures, the footnotes' figures (for the
+    console table) and the recording itself (for a GIF)."""
+
+    metrics: dict
+    notes: RunNotes
+    rec: Recording
+
+
 def write_outputs(rec: Recording, grid: OccupancyGrid, scenario: Scenario, run_dir: Path,
-                  plots: bool = True, invalid_messages: int = 0, insecure: bool = False) -> dict:
-    """metrics.json, report.md and plots/ from a recording; returns the metrics. ``insecure``:
-    the report says that the fleet ran without credentials."""
+                  plots: bool = True, invalid_messages: int = 0,
+                  insecure: bool = False) -> RunOutputs:
+    """metrics.json, report.md and plots/ from a recording. ``insecure``: the report says
+    that the fleet ran without credentials."""
     metrics, series = run_metrics(rec, grid, scenario, invalid_messages=invalid_messages)
     write_atomic(run_dir / "metrics.json", json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     extra = [fault_markdown(metrics["faults"])] if metrics.get("faults") else []
+    notes = run_notes(scenario, series)
     write_atomic(run_dir / "report.md", render_markdown(
-        metrics, extra + [INSECURE_NOTE] if insecure else extra or None,
-        run_notes(scenario, series)))
+        metrics, extra + [INSECURE_NOTE] if insecure else extra or None, notes))
     if plots:
         from dfcoa_net.rundir.plots import write_plots  # matplotlib: only when drawing
 
         write_plots(rec, grid, series, run_dir / "plots", scenario)
-    return metrics
+    return RunOutputs(metrics, notes, rec)
 
 
 def recorded_notes(run_dir: Path) -> RunNotes:
-    """The footnotes' figures of a run directory (for the console table after a run), from
-    its ``scenario.toml`` and ``arrays.npz``; what is missing is left unknown."""
+    """The footnotes' figures of a run directory another process wrote (``up``'s recorder),
+    for the console table, from its ``scenario.toml`` and ``arrays.npz``; what is missing is
+    left unknown."""
     from dfcoa_net.metrics.core import metric_series
     from dfcoa_net.metrics.run import run_arrays
 
@@ -66,9 +79,9 @@ def recorded_notes(run_dir: Path) -> RunNotes:
 
 
 def simulate_to_dir(scenario: Scenario, grid: OccupancyGrid, run_dir: Path,
-                    plots: bool = True, console=None, quiet: bool = False) -> dict:
+                    plots: bool = True, console=None, quiet: bool = False) -> RunOutputs:
     """``simulate``: the in-process engine on ``scenario`` (its fleet size and seed), into
-    ``run_dir``; returns the metrics. Nothing is written before the fleet is placed.
+    ``run_dir``. Nothing is written before the fleet is placed.
     ``quiet``: no progress bar (a sweep prints its own line per run)."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -91,15 +104,15 @@ def simulate_to_dir(scenario: Scenario, grid: OccupancyGrid, run_dir: Path,
     if rec.ticks == 0:
         raise KeyboardInterrupt  # stopped before the first tick: nothing to report
     save_recording(rec, run_dir / "arrays.npz")
-    metrics = write_outputs(rec, grid, scenario, run_dir, plots=plots)
+    out = write_outputs(rec, grid, scenario, run_dir, plots=plots)
     timing = {"wall_s": wall_s, "sim_s": rec.ticks * scenario.dt_s, "ticks": rec.ticks,
               "plan_s": rec.plan_stats.get("seconds"),
               "realtime_factor": rec.ticks * scenario.dt_s / wall_s if wall_s > 0 else None}
     write_atomic(run_dir / "timing.json", json.dumps(timing, indent=2) + "\n")
-    return metrics
+    return out
 
 
-def rebuild_report(run_dir: Path) -> dict:
+def rebuild_report(run_dir: Path) -> RunOutputs:
     """Recompute metrics, report and plots from the run's own files: ``scenario.toml`` and the
     MCAP recording of a networked run (``run.mcap``, used alone), else ``arrays.npz``. A
     directory holding only ``run.mcap`` gets its scenario.toml and map back from the

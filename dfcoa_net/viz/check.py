@@ -56,6 +56,11 @@ def _undecodable(_data: bytes):
     raise ValueError("no decoder for this encoding")
 
 
+def _entities(topics: dict, topic: str) -> list:
+    """The entities of a topic's newest SceneUpdate (none before its first)."""
+    return list(topics[topic].entities) if topic in topics else []
+
+
 def _yaw(q) -> float:
     return 2.0 * math.atan2(q.z, q.w)
 
@@ -100,11 +105,11 @@ def snapshot(path: Path, at_s: float, out_png: Path) -> dict:
     fig, ax = plt.subplots(figsize=(8, 8 * rgba.shape[0] / rgba.shape[1] + 0.5), dpi=100)
     ax.imshow(rgba, origin="lower", extent=extent, interpolation="nearest")
     drawn = {"robots": 0, "scans": 0, "scan_points": 0, "slots": 0}
-    for ent in topics.get("/plan", type("E", (), {"entities": []})).entities:
+    for ent in _entities(topics, "/plan"):
         for line in ent.lines:
             ax.plot([p.x for p in line.points], [p.y for p in line.points], "-", lw=1.2,
                     color="#2659e6", label="VL plan")
-    for ent in topics.get("/formation", type("E", (), {"entities": []})).entities:
+    for ent in _entities(topics, "/formation"):
         ax.scatter([s.pose.position.x for s in ent.spheres],
                    [s.pose.position.y for s in ent.spheres], s=18, marker="x", color="k",
                    label="slots", zorder=3)
@@ -120,7 +125,7 @@ def snapshot(path: Path, at_s: float, out_png: Path) -> dict:
                    np.sin(a[ok]), s=1.5, alpha=0.5, zorder=2)
         drawn["scans"] += 1
         drawn["scan_points"] += int(ok.sum())
-    for ent in topics.get("/fleet", type("E", (), {"entities": []})).entities:
+    for ent in _entities(topics, "/fleet"):
         if ent.frame_id not in tf:
             continue
         t, c = tf[ent.frame_id], ent.cylinders[0]

@@ -56,7 +56,7 @@ def test_a_pinned_agent_recovers_by_backing_up_and_turning(tmp_path):
     for after in (None, 8.0):
         run = sc.with_overrides(**{"controller.recovery_after_s": after})
         m = simulate_to_dir(run, grid_from_config(run.map), tmp_path / f"r{after}", plots=False,
-                            quiet=True)
+                            quiet=True).metrics
         outcome[after] = m["goal_reached"] and m["collisions"] == 0 and not m["stuck"]
     assert outcome == {None: False, 8.0: True}
 
@@ -86,6 +86,6 @@ def test_a_pinned_agent_plans_its_way_round_where_backing_up_does_not(tmp_path):
     for recovery in ("backup", "plan"):
         run = sc.with_overrides(**{"controller.recovery": recovery})
         m = simulate_to_dir(run, grid_from_config(run.map), tmp_path / recovery, plots=False,
-                            quiet=True)
+                            quiet=True).metrics
         outcome[recovery] = m["goal_reached"] and m["collisions"] == 0 and not m["stuck"]
     assert outcome == {"backup": False, "plan": True}

@@ -11,7 +11,7 @@ import numpy as np
 from rich.console import Console
 
 from dfcoa_net.ops.progress import UpProgress
-from dfcoa_net.ops.supervisor import _Watch
+from dfcoa_net.ops.supervisor import Supervisor, _Watch
 from dfcoa_net.state import AgentStatus
 
 
@@ -22,7 +22,9 @@ def _status(i, ex, ey):
 
 def _sup(watch, names):
     procs = [SimpleNamespace(name=n) for n in names]
-    return SimpleNamespace(shell=None, watch=watch, group=SimpleNamespace(current=lambda: procs))
+    sup = SimpleNamespace(shell=None, watch=watch, group=SimpleNamespace(current=lambda: procs))
+    sup.waited_for = lambda: Supervisor.waited_for(sup)  # the supervisor's own rule
+    return sup
 
 
 def test_start_up_then_simulated_time_with_the_live_figures():
