@@ -207,10 +207,6 @@ def run_experiment(exp: ExperimentConfig, base_dir: Path, out: Path, console=Non
     running: dict[int, tuple[str, float]] = {}  # what runs now: its name, when it started
     pool = WorkerPool(partial(fleet_job, own_output=True), opts.workers) if (
         opts.workers > 1) else None
-    if pool is not None:
-        from dfcoa_net.fleet import warm_kernels
-
-        warm_kernels()  # compiled once here, not by two workers at once
 
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/"
                   "{task.total}"), TimeElapsedColumn(), console=console) as progress:
@@ -263,23 +259,21 @@ def fleet_job(req, own_output: bool = False) -> int | Lost:
     from dfcoa_net.ops.supervisor import run_fleet
 
     log = req.run_dir / "supervisor.log"
-    log.write_text("")
-    with open(log, "a") as fh, (_output_to(log, req.log) if own_output
+    with open(log, "w") as fh, (_output_to(fh, req.log) if own_output
                                 else contextlib.nullcontext()):
         rc = run_fleet(req, echo=lambda m: print(m, file=fh, flush=True)).rc
     return Lost() if rc == 130 else rc
 
 
 @contextlib.contextmanager
-def _output_to(path: Path, log: LogConfig):
+def _output_to(fh, log: LogConfig):
     from dfcoa_net.logs import setup_logging
 
     sys.stdout.flush()
     sys.stderr.flush()
     saved = [os.dup(1), os.dup(2)]
-    with open(path, "a") as fh:
-        os.dup2(fh.fileno(), 1)
-        os.dup2(fh.fileno(), 2)
+    os.dup2(fh.fileno(), 1)
+    os.dup2(fh.fileno(), 2)
     setup_logging(log, "supervisor", 0)
     try:
         yield

@@ -90,6 +90,13 @@ def in_order(results: dict[int, object]) -> list:
     return [results[k] for k in sorted(results)]
 
 
+def _lost(proc) -> Lost:
+    """A worker that died: by SIGINT (between two jobs, or exit 130) an interruption, else
+    its exit code."""
+    code = proc.exitcode
+    return Lost(None if code in (130, -signal.SIGINT) else -1 if code is None else code)
+
+
 def _interrupted(result) -> bool:
     return isinstance(result, Lost) and result.exitcode is None
 
@@ -156,6 +163,9 @@ class WorkerPool:
     it is pickled) for one job at a time."""
 
     def __init__(self, fn: Callable, size: int):
+        from dfcoa_net.fleet import warm_kernels
+
+        warm_kernels()  # compiled (or loaded) once here, not by several workers at once
         self._ctx = multiprocessing.get_context("spawn")
         self._fn, self._size = fn, size
         self._idle: list = []
@@ -215,12 +225,11 @@ class _Task:
                 if conn.poll():
                     self._result = conn.recv()
                     self._pool._idle.append(self._worker)
-                elif not proc.is_alive():  # by SIGINT between two jobs: interrupted
-                    code = proc.exitcode
-                    self._result = Lost(None if code in (130, -signal.SIGINT) else code)
-            except (EOFError, OSError):
+                elif not proc.is_alive():
+                    self._result = _lost(proc)
+            except (EOFError, OSError):  # it died: its end of the pipe closed
                 proc.join(5.0)
-                self._result = Lost(proc.exitcode if proc.exitcode is not None else -1)
+                self._result = _lost(proc)
         return self._result is not self._PENDING
 
     def settled(self) -> bool:

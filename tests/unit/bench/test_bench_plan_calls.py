@@ -4,6 +4,8 @@ scenario maps listed apart; pyastar2d's easier problem is said. No assertion on 
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from dfcoa_net.bench.plan import (
@@ -31,8 +33,11 @@ def _row(name: str, kind: str, whole: float, kernel: float) -> dict:
                 improved_clear=0.8, pyastar_clear=0.7)
 
 
-@pytest.mark.skipif(pyastar_module() is None, reason="pyastar2d (the bench extra) not installed")
 def test_rows_time_the_whole_call_and_the_kernel_of_each(shared_data):
+    if pyastar_module() is None:  # CI installs the bench extra: there it must be present
+        if os.environ.get("CI"):
+            pytest.fail("pyastar2d (the bench extra) is not installed")
+        pytest.skip("pyastar2d (the bench extra) not installed")
     grid = OccupancyGrid.from_shapes(12.0, 8.0, 0.1, rects=[(5.5, 0.0, 6.5, 5.5)], border_m=0.2)
     case = BenchCase("walled", grid, [((2.0, 2.0), (10.0, 2.0))], inflation_m=0.4,
                      resolution_m=0.25)
