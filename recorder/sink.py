@@ -114,9 +114,11 @@ class Sink:
                 if self.scene is None or msg is None:
                     self.log.write(key, kind, payload, now_ns)
                     return
-                self.log.write(key, kind, payload, self.scene.log_time_ns(msg), now_ns)
-                for topic, fox, t_ns in self.scene.on(kind, msg):
-                    self.log.write_encoded(topic, encode(fox), t_ns, now_ns)
+                t_ns = self.scene.log_time_ns(msg)
+                self.log.write(key, kind, payload, self.scene.t_ns if t_ns is None else t_ns,
+                               now_ns)
+                for topic, fox, at_ns in [] if t_ns is None else self.scene.draw(kind, msg, t_ns):
+                    self.log.write_encoded(topic, encode(fox), at_ns, now_ns)
             except OSError as exc:
                 if exc.errno not in FULL:
                     raise

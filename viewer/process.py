@@ -86,9 +86,8 @@ def run_viewer(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig, host
                 sh.leave_with_world()
             sh.ready()
             while True:
-                for topic, fox, _t in scene.start():
+                for topic, fox, _t in scene.start():  # for a Foxglove opened late
                     channels.log(topic, fox, scene.t_ns)
-                scene.forget_plan()
                 if not sh.running(resend_s):
                     break
     finally:

@@ -54,6 +54,7 @@ class Proc:
     max_pss_kb: int = 0
     cpu_s: float = 0.0  # user + system CPU time at the last sample
     samples: int = 0
+    _ps: psutil.Process | None = field(default=None, repr=False)
     args: list[str] = field(default_factory=list)
     faulted: bool = False  # killed by the fault schedule: not a failure
     restarts: int = 0
@@ -65,16 +66,19 @@ class Proc:
         full = self.samples % 10 == 0
         self.samples += 1
         try:
-            ps = psutil.Process(self.popen.pid)
-            if full:
-                mem = ps.memory_full_info()
-                self.max_uss_kb = max(self.max_uss_kb, mem.uss // 1024)
-                self.max_pss_kb = max(self.max_pss_kb, getattr(mem, "pss", 0) // 1024)
-            else:
-                mem = ps.memory_info()
-            self.max_rss_kb = max(self.max_rss_kb, mem.rss // 1024)
-            cpu = ps.cpu_times()
-            self.cpu_s = cpu.user + cpu.system
+            if self._ps is None:  # one handle per process: psutil checks it is the same one
+                self._ps = psutil.Process(self.popen.pid)
+            ps = self._ps
+            with ps.oneshot():
+                if full:
+                    mem = ps.memory_full_info()
+                    self.max_uss_kb = max(self.max_uss_kb, mem.uss // 1024)
+                    self.max_pss_kb = max(self.max_pss_kb, getattr(mem, "pss", 0) // 1024)
+                else:
+                    mem = ps.memory_info()
+                self.max_rss_kb = max(self.max_rss_kb, mem.rss // 1024)
+                cpu = ps.cpu_times()
+                self.cpu_s = cpu.user + cpu.system
         except (psutil.Error, OSError):
             pass  # gone: memory and CPU are a report, not a requirement
 

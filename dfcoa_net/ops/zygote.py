@@ -153,6 +153,7 @@ def _preload() -> None:
     from dfcoa_net.leader import process as _leader  # noqa: F401
     from dfcoa_net.recorder import process as _recorder  # noqa: F401
     from dfcoa_net.router import process as _router  # noqa: F401
+    from dfcoa_net.viewer import process as _viewer  # noqa: F401 - up --view forks it too
     from dfcoa_net.world import process as _world  # noqa: F401
 
     warm_kernels()

@@ -68,33 +68,27 @@ def mission_files(scenario: Scenario) -> dict[str, bytes]:
     if scenario.map.source != "shapes" and scenario.map.path:
         path = Path(scenario.map.path)
         files[f"map/{path.name}"] = path.read_bytes()
-        if scenario.map.source == "ros":
+        if scenario.map.source == "ros":  # its YAML names the image by the attached name
             import yaml
 
-            image = Path(str(yaml.safe_load(path.read_text()).get("image", "")))
-            image = image if image.is_absolute() else path.parent / image
+            meta = yaml.safe_load(path.read_text())
+            image = path.parent / str(meta.get("image", ""))  # an absolute one stays itself
             files[f"map/{image.name}"] = image.read_bytes()
+            meta["image"] = image.name
+            files[f"map/{path.name}"] = yaml.safe_dump(meta).encode()
         sc = scenario.model_copy(update={"map": scenario.map.model_copy(
             update={"path": f"map/{path.name}"})})
     return {"scenario.toml": scenario_toml(sc).encode(), **files}
 
 
 def unpack_mission(files: dict[str, bytes], into: Path) -> Path:
-    """Write ``mission_files``' files under ``into``; returns its scenario.toml. A ROS map's
-    YAML is made to name its image by the attached name."""
+    """Write ``mission_files``' files under ``into``; returns its scenario.toml."""
     for name, data in files.items():
         target = into / name
         if Path(name).is_absolute() or ".." in Path(name).parts:
             raise ValueError(f"attachment {name!r}: not a file name inside the run directory")
         target.parent.mkdir(parents=True, exist_ok=True)
         target.write_bytes(data)
-    for name in files:
-        if name.startswith("map/") and name.endswith((".yaml", ".yml")):
-            import yaml
-
-            meta = yaml.safe_load((into / name).read_text())
-            meta["image"] = Path(str(meta.get("image", ""))).name
-            (into / name).write_text(yaml.safe_dump(meta))
     return into / "scenario.toml"
 
 

@@ -31,8 +31,10 @@ from dataclasses import dataclass
 import numpy as np
 from foxglove import messages as fm
 
-from dfcoa_net.control.formation import adapted_offsets, column_offsets
+from dfcoa_net.control.formation import adapted_offsets, column_offsets, slot_targets
 from dfcoa_net.fleet import Setup
+from dfcoa_net.metrics.core import centroids, fce, fse
+from dfcoa_net.metrics.risk import vehicle_pair_terms
 
 METRICS_TOPIC = "/metrics"
 # the per-tick figures on /metrics (JSON): units in the names, as in metrics.json
@@ -119,7 +121,7 @@ class FleetScene:
         self.column = column_offsets(self.offsets, sc.formation.spacing_m)
         self.colours = [robot_colour(i, self.n) for i in range(self.n)]
         self._vl: dict[int, object] = {}  # VL state by tick, until the truth of its tick
-        self._plan: bytes | None = None
+        self._plan: tuple[bytes, fm.SceneUpdate] | None = None  # the newest: waypoints, line
         self.t_ns = 0  # the newest simulated time seen
         # the last tick a mission can have, with the freshness horizon's slack: beyond it a
         # message is forged or broken, and drawn nowhere
@@ -128,24 +130,23 @@ class FleetScene:
     def time_ns(self, tick: int) -> int:
         return int(round(tick * self.dt_s * 1e9))
 
-    def plausible(self, msg) -> bool:
-        """A tick the mission can have (a forged far-future tick is no time to draw at)."""
+    def log_time_ns(self, msg) -> int | None:
+        """A message's simulated time: its tick's, the newest seen for a message without one
+        (a plan, telemetry), None for a tick the mission cannot have (forged or broken: drawn
+        nowhere, and it moves no clock)."""
         tick = getattr(msg, "tick", None)
-        return not isinstance(tick, int) or 0 <= tick <= self.last_tick
-
-    def log_time_ns(self, msg) -> int:
-        """A message's simulated time: its tick's, else the newest seen (a plan, telemetry,
-        a tick beyond the mission)."""
-        tick = getattr(msg, "tick", None)
-        if isinstance(tick, int) and 0 <= tick <= self.last_tick:
-            self.t_ns = max(self.t_ns, self.time_ns(tick))
-            return self.time_ns(tick)
-        return self.t_ns
+        if not isinstance(tick, int):
+            return self.t_ns
+        if not 0 <= tick <= self.last_tick:
+            return None
+        self.t_ns = max(self.t_ns, self.time_ns(tick))
+        return self.time_ns(tick)
 
     # ------------------------------------------------------------------ the map
-    def map_grid(self, t_ns: int = 0) -> fm.Grid:
-        """The occupancy grid in the map frame: obstacles dark, unknown mid grey, free white
-        (RGBA cells, row 0 at the bottom as in ``OccupancyGrid``)."""
+    @functools.cached_property
+    def map_grid(self) -> fm.Grid:
+        """The occupancy grid in the map frame, built once: obstacles dark, unknown mid grey,
+        free white (RGBA cells, row 0 at the bottom as in ``OccupancyGrid``)."""
         g = self.setup.grid
         rgba = np.full(g.blocked.shape + (4,), 245, dtype=np.uint8)
         rgba[g.blocked] = (40, 40, 40, 255)
@@ -155,21 +156,27 @@ class FleetScene:
         u8 = fm.PackedElementFieldNumericType.Uint8
         fields = [fm.PackedElementField(name=c, offset=k, type=u8)
                   for k, c in enumerate(("red", "green", "blue", "alpha"))]
-        return fm.Grid(timestamp=_ts(t_ns / 1e9), frame_id="map",
+        return fm.Grid(timestamp=_ts(0.0), frame_id="map",
                        pose=_pose(g.origin_xy[0], g.origin_xy[1], 0.0, z=-0.01),
                        column_count=cols, cell_size=fm.Vector2(x=g.resolution_m,
                                                                y=g.resolution_m),
                        row_stride=cols * 4, cell_stride=4, fields=fields, data=rgba.tobytes())
 
     def start(self) -> list[tuple[str, object, int]]:
-        """What a recording opens with: the map, and the plan the fleet shares."""
-        return [("/map", self.map_grid(), 0), *self._plan_out(self.setup.plan.waypoints, 0)]
+        """What a recording opens with, and a live view sends again: the map and the newest
+        plan (the one the fleet set out with, until the leader sends another)."""
+        if self._plan is None:
+            self._plan_out(self.setup.plan.waypoints, 0)
+        return [("/map", self.map_grid, 0), ("/plan", self._plan[1], 0)]
 
     # ------------------------------------------------------------------ messages
     def on(self, kind: str, msg) -> list[tuple[str, object, int]]:
-        if not self.plausible(msg):
-            return []
+        """What Foxglove draws of one message (nothing for an implausible tick)."""
         t_ns = self.log_time_ns(msg)
+        return [] if t_ns is None else self.draw(kind, msg, t_ns)
+
+    def draw(self, kind: str, msg, t_ns: int) -> list[tuple[str, object, int]]:
+        """``on`` with the message's log time already known (``log_time_ns``)."""
         match kind:
             case "truth":
                 return self._truth(msg, t_ns)
@@ -227,10 +234,8 @@ class FleetScene:
 
     def slots(self, vl) -> np.ndarray:
         """(N, 2) map-frame slots of this tick's formation (its adapted shape)."""
-        s = adapted_offsets(self.offsets, self.column, vl.lateral_scale, vl.column)
-        x, y, th = (float(v) for v in vl.pose)
-        c, si = math.cos(th), math.sin(th)
-        return np.column_stack([x + c * s[:, 0] - si * s[:, 1], y + si * s[:, 0] + c * s[:, 1]])
+        return slot_targets(vl.pose, adapted_offsets(self.offsets, self.column,
+                                                     vl.lateral_scale, vl.column))
 
     def _vl_out(self, vl, t_ns: int) -> list[tuple[str, object, int]]:
         ts = _ts(t_ns / 1e9)
@@ -254,20 +259,18 @@ class FleetScene:
         return [("/formation", fm.SceneUpdate(entities=[entity]), t_ns),
                 ("/tf", fm.FrameTransforms(transforms=[tf]), t_ns)]
 
-    def forget_plan(self) -> None:
-        """The next plan goes out even if unchanged (a live view sends it again)."""
-        self._plan = None
-
     def _plan_out(self, waypoints, t_ns: int) -> list[tuple[str, object, int]]:
+        """The plan as a line, when it differs from the last one (the leader republishes)."""
         wp = np.asarray(waypoints, dtype=float).reshape(-1, 2)
-        if wp.tobytes() == self._plan:
+        if self._plan is not None and wp.tobytes() == self._plan[0]:
             return []
-        self._plan = wp.tobytes()
         line = fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, thickness=0.06,
                                 points=[fm.Point3(x=float(px), y=float(py), z=0.01)
                                         for px, py in wp], color=_colour((0.15, 0.35, 0.9)))
-        return [("/plan", fm.SceneUpdate(entities=[fm.SceneEntity(
-            timestamp=_ts(t_ns / 1e9), frame_id="map", id="plan", lines=[line])]), t_ns)]
+        msg = fm.SceneUpdate(entities=[fm.SceneEntity(
+            timestamp=_ts(t_ns / 1e9), frame_id="map", id="plan", lines=[line])])
+        self._plan = (wp.tobytes(), msg)
+        return [("/plan", msg, t_ns)]
 
     def _scan(self, m, t_ns: int) -> tuple[str, object, int]:
         ranges = np.asarray(m.ranges_m, dtype=float)
@@ -291,18 +294,15 @@ class FleetScene:
         out = {"tick": int(truth.tick), "t_s": truth.tick * self.dt_s,
                "alive": int(live.sum()), "collisions": len(truth.collisions),
                "deadline_misses": int(truth.deadline_misses)}
-        if live.any():
-            slots = self.slots(vl)
-            c, c_star = xy[live].mean(axis=0), slots[live].mean(axis=0)
-            out["fce_m"] = float(np.hypot(*(c - c_star)))
-            rel = (xy[live] - c) - (slots[live] - c_star)
-            out["fse_m"] = float(np.hypot(rel[:, 0], rel[:, 1]).mean())
-        if live.sum() >= 2:
-            p = xy[live]
-            d = np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1))
-            d[np.diag_indices(len(p))] = np.inf
-            out["min_centre_distance_m"] = float(d.min())
-            out["min_body_gap_m"] = float(d.min() - 2 * self.radius_m)
+        if live.any():  # Eq. 6 and 7 as metrics.json computes them, for this one tick
+            pos, slots, one = xy[None], self.slots(vl)[None], live[None]
+            c, c_star = centroids(pos, slots, one)
+            out["fce_m"] = float(fce(c, c_star)[0][0])
+            out["fse_m"] = float(fse(pos, slots, c, c_star, one)[0])
+        nearest = float(vehicle_pair_terms(xy[None], live[None])[0][0])
+        if np.isfinite(nearest):  # two live robots at least
+            out["min_centre_distance_m"] = nearest
+            out["min_body_gap_m"] = nearest - 2 * self.radius_m
         lat = truth.latency_ms
         if lat is not None and np.isfinite(lat).any():
             out["latency_max_ms"] = float(np.nanmax(lat))

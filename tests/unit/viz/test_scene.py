@@ -110,4 +110,4 @@ def test_a_tick_beyond_the_mission_is_drawn_nowhere_and_moves_no_clock():
     far = 2**62  # a forged frame (the hostile test sends such)
     frame = SensorFrame(1, far, 0.0, 0.0, 0.1, np.ones(4, np.float32), np.zeros(3), np.zeros(2))
     assert scene.on("sensors", frame) == [] and scene.t_ns == 0
-    assert scene.log_time_ns(frame) == 0
+    assert scene.log_time_ns(frame) is None and scene.t_ns == 0
