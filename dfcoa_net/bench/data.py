@@ -52,7 +52,7 @@ def find_scen(map_path: Path) -> Path | None:
     return next((p for p in scen_candidates(map_path) if p.is_file()), None)
 
 
-def _no_scen(map_path: Path) -> str:
+def no_scen(map_path: Path) -> str:
     names = ", ".join(p.name for p in scen_candidates(map_path))
     return f"{map_path}: no scenario file (looked for {names})"
 
@@ -95,13 +95,13 @@ def movingai_maps(source: Path, note: Callable[[str], None] = lambda _msg: None
     if source.is_file():
         scen = find_scen(source)
         if scen is None:
-            raise DataError(_no_scen(source))
+            raise DataError(no_scen(source))
         return [(source, scen)]
     pairs = []
     for m in sorted(source.glob("*.map")):
         scen = find_scen(m)
         if scen is None:
-            note(_no_scen(m) + "; skipped")
+            note(no_scen(m) + "; skipped")
         else:
             pairs.append((m, scen))
     if not pairs:

@@ -50,7 +50,7 @@ from ..planning import (
     warmup,
 )
 from ..tables import TextTable, align_figures
-from .data import DataError, find_scen, movingai_maps, resolve_data, scen_candidates
+from .data import DataError, find_scen, movingai_maps, no_scen, resolve_data
 
 
 @dataclass(frozen=True)
@@ -119,8 +119,7 @@ def _movingai_cases(maps: Iterable[str | Path | tuple[Path, Path]],
         else:
             m, scen = Path(item), find_scen(Path(item))
             if scen is None:
-                names = ", ".join(p.name for p in scen_candidates(m))
-                raise DataError(f"{m}: no scenario file (looked for {names})")
+                raise DataError(no_scen(m))
         cases.append(_movingai_case(m, scen, rows_per_map))
     return cases
 
@@ -306,12 +305,9 @@ def format_plan_bench(rows: list[dict]) -> str:
     weighting)."""
     parts = []
     for _, heading, part, summary in _sections(rows):
-        lines = ["| " + " | ".join(c[1] for c in _COLUMNS) + " |",
-                 "|" + "|".join("---" for _ in _COLUMNS) + "|"]
-        lines += ["| " + " | ".join(_cell(r, key, fmt) for key, _, fmt in _COLUMNS) + " |"
-                  for r in part]
-        parts += [heading, "\n".join(lines)] + (
-            [summary] if summary else [])
+        table = TextTable(tuple(c[1] for c in _COLUMNS), [
+            tuple(_cell(r, key, fmt) for key, _, fmt in _COLUMNS) for r in part])
+        parts += [heading, table.markdown()] + ([summary] if summary else [])
     if any("pyastar_us" in r for r in rows):
         parts.append(PYASTAR_NOTE)
     return "\n\n".join(parts)

@@ -59,7 +59,7 @@ def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mo
     # the supervisor saw clock(0) and the last clock: the run between is (ticks - 1) periods
     ticks = res.last_tick + 1
     up_wall = (res.last_tick_at_s - res.first_tick_at_s) * ticks / max(ticks - 1, 1)
-    return {"agents": sc.formation.n_agents, "mode": mode.value, "speed": speed,
+    return {"agents": sc.formation.n_agents, "mode": mode.value, "speed": speed, "dt_s": sc.dt_s,
             "security": security,
             "ticks": ticks, "up_wall_s": up_wall,
             "startup_s": res.first_tick_at_s - res.started_at_s, "sim_ticks": rec.ticks,
@@ -73,7 +73,7 @@ def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mo
 def up_table(r: dict):
     from dfcoa_net.tables import TextTable
 
-    sim_s = r["ticks"] * 0.1
+    sim_s = r["ticks"] * r["dt_s"]
     lat = r["latency_ms"] or {}
     comp = r["compute_ms"] or {}
     agents_rss = [v for k, v in r["rss_mb"].items() if k.startswith("agent")]
@@ -83,7 +83,7 @@ def up_table(r: dict):
         ("run after start-up", f"{r['up_wall_s']:.2f} s = {sim_s / r['up_wall_s']:.1f}x real "
          "time"),
         ("baseline: simulate in one process", f"{r['simulate_wall_s']:.2f} s = "
-         f"{r['sim_ticks'] * 0.1 / r['simulate_wall_s']:.1f}x real time"),
+         f"{r['sim_ticks'] * r['dt_s'] / r['simulate_wall_s']:.1f}x real time"),
         ("up / simulate wall time", f"{r['up_wall_s'] / r['simulate_wall_s']:.2f}"),
         ("loop latency p50 / p90 / p99 / max", " / ".join(
             f"{lat.get(q, float('nan')):.2f}" for q in ("p50", "p90", "p99", "max")) + " ms"),
@@ -164,7 +164,7 @@ def security_table(runs: dict[str, list[dict]]):
         med = [_median([float(get(r)) for r in runs[n]]) for n in names]
         ratios = [f"{m / med[0]:.2f}" if med[0] else "-" for m in med[1:]]
         rows.append((label, *(f"{m:.2f}" for m in med), *ratios))
-    sim_s = first["ticks"] * 0.1
+    sim_s = first["ticks"] * first["dt_s"]
     speed = [_median([sim_s / r["up_wall_s"] for r in runs[n]]) for n in names]
     rows.append(("speed, x real time", *(f"{v:.1f}" for v in speed),
                  *(f"{v / speed[0]:.2f}" for v in speed[1:])))

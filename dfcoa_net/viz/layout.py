@@ -38,7 +38,7 @@ def fleet_layout(n_agents: int, centre_xy: tuple[float, float], extent_m: float)
         "/fleet": fl.BaseRendererSceneUpdateTopicSettings(visible=True),
     }
     for i in range(n_agents):
-        colour = _hex(robot_colour(i, n_agents))
+        colour = _hex(robot_colour(i))
         topics[f"/ugv{i + 1}/scan"] = fl.BaseRendererLaserScanTopicSettings(
             visible=True, color_mode="flat", flat_color=colour, point_size=3.0)
     view = fl.ThreeDeePanel(title="fleet", config=fl.ThreeDeeConfig(

@@ -76,18 +76,12 @@ def encode(msg) -> Encoded:
 _METRICS_SCHEMA_BYTES = json.dumps(METRICS_SCHEMA, sort_keys=True).encode()
 
 
-def robot_colour(i: int, n: int) -> tuple[float, float, float]:
-    """Agent ``i``'s colour (0-based) of ``n``: the plots' own (``rundir.plotstyle``), so that a
-    robot has one colour in Foxglove, in plots/ and in the GIF."""
-    palette = _palette()
-    return tuple(float(c) for c in palette[i % len(palette)][:3])
+def robot_colour(i: int) -> tuple[float, float, float]:
+    """Agent ``i``'s colour (0-based): the plots' own (``rundir.plotstyle``), so that a robot
+    has one colour in Foxglove, in plots/ and in the GIF."""
+    from dfcoa_net.rundir.plotstyle import robot_styles
 
-
-@functools.cache
-def _palette():
-    from dfcoa_net.rundir.plotstyle import robot_palette
-
-    return robot_palette()
+    return tuple(float(c) for c in robot_styles(i + 1)[i]["color"][:3])
 
 
 def _ts(t_s: float) -> fm.Timestamp:
@@ -119,7 +113,7 @@ class FleetScene:
         self.radius_m = sc.robot.body_radius_m
         self.offsets = np.asarray(setup.offsets, dtype=float)
         self.column = column_offsets(self.offsets, sc.formation.spacing_m)
-        self.colours = [robot_colour(i, self.n) for i in range(self.n)]
+        self.colours = [robot_colour(i) for i in range(self.n)]
         self._vl: dict[int, object] = {}  # VL state by tick, until the truth of its tick
         self._plan: tuple[bytes, fm.SceneUpdate] | None = None  # the newest: waypoints, line
         self.t_ns = 0  # the newest simulated time seen

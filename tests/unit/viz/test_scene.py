@@ -98,7 +98,7 @@ def test_an_event_is_a_log_line_and_the_plan_is_sent_once():
 
 
 def test_thirty_two_robots_get_thirty_two_distinct_colours():
-    colours = [robot_colour(i, 32) for i in range(32)]
+    colours = [robot_colour(i) for i in range(32)]
     assert len({tuple(round(c, 2) for c in rgb) for rgb in colours}) == 32
     gaps = [max(abs(a - b) for a, b in zip(colours[i], colours[i + 1], strict=True))
             for i in range(31)]
