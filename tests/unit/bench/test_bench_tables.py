@@ -63,8 +63,8 @@ def test_lidar_and_tick_tables():
 
 
 def test_up_and_security_tables():
-    r = dict(agents=4, mode="lockstep", security="secured", speed=1.0, dt_s=0.1, ticks=865, startup_s=5.1,
-             up_wall_s=4.59, simulate_wall_s=1.8, sim_ticks=900, deadline_misses=0,
+    r = dict(agents=4, mode="lockstep", security="secured", speed=1.0, dt_s=0.1, ticks=865,
+             startup_s=5.1, up_wall_s=4.59, simulate_wall_s=1.8, sim_ticks=900, deadline_misses=0,
              latency_ms=dict(p50=3.29, p90=4.68, p99=6.24, max=11.85),
              compute_ms=dict(p50=0.5, p99=1.2), rss_mb={"agent1": 202, "router": 80},
              cpu_s={"world": 3.1})
