@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, NoReturn
 
 import typer
 from pydantic import ValidationError
@@ -170,12 +170,8 @@ def experiment(
             raise fail(str(exc)) from exc
         except SweepInterrupted as exc:
             rows, interrupted = exc.rows, True
-        if rows:
-            console.print(*(t.rich() for t in sweep_tables(rows, terminal=True)))
-        console.print("interrupted: no run finished" if interrupted and not rows else (
-            "interrupted: the finished runs in " if interrupted else "results: ")
-            + f"{out_dir} (results.md, results.csv)", highlight=False)
-        raise typer.Exit(130 if interrupted else 0 if all(r["success"] for r in rows) else 1)
+        _sweep_end(sweep_tables(rows, terminal=True) if rows else [], interrupted, out_dir,
+                   "results.md, results.csv", failed=not all(r["success"] for r in rows))
     try:
         rows = run_experiment(exp, path.parent, out_dir, console=console, log=log_config(ctx),
                               opts=opts)
@@ -183,12 +179,19 @@ def experiment(
         raise fail(str(exc)) from exc
     except SweepInterrupted as exc:
         rows, interrupted = exc.rows, True
-    if rows:
-        console.print(*(t.rich() for t in summary_tables(exp, rows)))
-    console.print("interrupted: no run finished" if interrupted and not rows else (
+    _sweep_end(summary_tables(exp, rows) if rows else [], interrupted, out_dir,
+               "results.md, results.csv, results.png", failed=any(r["rc"] != 0 for r in rows))
+
+
+def _sweep_end(tables: list, interrupted: bool, out_dir: Path, files: str,
+               failed: bool) -> NoReturn:
+    """A sweep's tables, where its files are, and its exit code (130: Ctrl-C)."""
+    if tables:
+        console.print(*(t.rich() for t in tables))
+    console.print("interrupted: no run finished" if interrupted and not tables else (
         "interrupted: the finished runs in " if interrupted else "results: ")
-        + f"{out_dir} (results.md, results.csv, results.png)", highlight=False)
-    raise typer.Exit(130 if interrupted else 1 if any(r["rc"] != 0 for r in rows) else 0)
+        + f"{out_dir} ({files})", highlight=False)
+    raise typer.Exit(130 if interrupted else 1 if failed else 0)
 
 
 @app.command()
