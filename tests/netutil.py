@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from dfcoa_net.config import NetworkConfig
+from dfcoa_net.metrics.compare import metric_differences  # noqa: F401 - the tests' import
 from dfcoa_net.net.session import FleetSession
 from dfcoa_net.ops.procs import stop_process
 
@@ -128,21 +129,3 @@ def ticking(run_dir: Path) -> bool:
 
     mcap = Path(run_dir) / "run.mcap"
     return mcap.exists() and any(kind == "clock" for _t, kind, _s, _p in read_messages(mcap))
-
-
-# wall-clock figures exist only where there is a network; everything else must be equal
-WALL_CLOCK = {".latency_ms", ".agent_compute_ms"}
-
-
-def metric_differences(a, b, path=""):
-    """(path, a, b) of every figure two metrics.json differ in, wall-clock figures aside."""
-    if path in WALL_CLOCK:
-        return
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in sorted(set(a) | set(b)):
-            yield from metric_differences(a.get(k), b.get(k), f"{path}.{k}")
-    elif isinstance(a, float) and isinstance(b, float):
-        if abs(a - b) > 1e-9:
-            yield path, a, b
-    elif a != b:
-        yield path, a, b

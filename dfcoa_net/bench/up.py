@@ -51,10 +51,10 @@ def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mo
             raise RuntimeError(f"up failed ({res.rc}); logs in {run_dir}")
         metrics = json.loads((run_dir / "metrics.json").read_text())
         procs = [*res.procs.procs, *([res.procs.forker] if res.procs.forker else [])]
-        rss = {p.name: p.max_rss_kb / 1024 for p in procs}
-        uss = {p.name: p.max_uss_kb / 1024 for p in procs}
-        pss = {p.name: p.max_pss_kb / 1024 for p in procs}
-        cpu = {p.name: p.cpu_s for p in procs}
+        rss = {p.name: p.stats.max_rss_kb / 1024 for p in procs}
+        uss = {p.name: p.stats.max_uss_kb / 1024 for p in procs}
+        pss = {p.name: p.stats.max_pss_kb / 1024 for p in procs}
+        cpu = {p.name: p.stats.cpu_s for p in procs}
         me = psutil.Process().memory_full_info()  # the supervisor: this process
     # the supervisor saw clock(0) and the last clock: the run between is (ticks - 1) periods
     ticks = res.last_tick + 1

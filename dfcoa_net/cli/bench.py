@@ -178,3 +178,39 @@ def bench_up(
     except (StartPoseError, PlanningError, RuntimeError) as exc:
         raise fail(str(exc)) from exc
     show([table], table.markdown() if markdown else None)
+
+
+@bench_app.command("scale")
+def bench_scale(
+    scenario: Annotated[str, typer.Argument(help="Scenario.")] = "open60",
+    agents: Annotated[int, typer.Option(min=1, max=256)] = 64,
+    hosts: Annotated[int, typer.Option(min=1, max=16, help="Hosts: network namespaces on "
+                                       "one bridge, a router each.")] = 4,
+    mode: ModeOpt = Mode.realtime,
+    speed: SpeedOpt = 1.0,
+    sim_s: Annotated[float, typer.Option(min=1.0, help="Simulated seconds to run.")] = 30.0,
+    json_out: Annotated[Path | None, typer.Option(
+        "--json", metavar="FILE", help="Also write every figure (each process's) as JSON.")]
+    = None,
+    markdown: MarkdownOpt = False,
+) -> None:
+    """The fleet scaled out: HOSTS network-namespace hosts with a router each (linked over
+    TLS), world, leader and recorder on the first, the agents spread evenly; start-up, speed,
+    latency, misses, collisions, and CPU and memory per process. Needs root."""
+    from dfcoa_net.bench.scale import run_scale_bench, save_scale_bench, scale_table
+    from dfcoa_net.fleet import StartPoseError
+    from dfcoa_net.leader.core import PlanningError
+    from dfcoa_net.ops.netns import NetnsError
+
+    sc, grid = load(scenario, fleet_overrides(agents))
+    try:
+        r = run_scale_bench(sc, grid, hosts, sim_s, mode, speed,
+                            progress=lambda m: typer.echo(m, err=True))
+    except NetnsError as exc:
+        raise fail(f"bench scale: {exc}") from exc
+    except (StartPoseError, PlanningError, RuntimeError, ValueError) as exc:
+        raise fail(str(exc)) from exc
+    if json_out is not None:
+        save_scale_bench(r, json_out)
+    table = scale_table(r)
+    show([table], table.markdown() if markdown else None)

@@ -42,32 +42,27 @@ def stop_process(popen: subprocess.Popen | ForkedProc, timeout_s: float = 20.0) 
 
 
 @dataclass
-class Proc:
-    name: str
-    popen: subprocess.Popen | ForkedProc
-    log: Path
-    expected_exit: bool = False  # the world ends by itself; the others are stopped
-    max_rss_kb: int = 0  # the largest resident set seen while the mission ran
-    # the largest unique (only this process's pages) and proportional (shared pages split
-    # among their users) sets seen: what a process costs where many share the fork server's
+class ProcStats:
+    """One process's memory and CPU, as the kernel accounts them (psutil): the peak resident
+    set, and every ``full_every``-th sample the peak unique (only this process's pages) and
+    proportional (shared pages split among their users) sets: what a process costs where many
+    share the fork server's pages. ``cpu_s``: user + system time at the last sample."""
+
+    full_every: int = 10  # smaps_rollup is dearer than statm: every 5 s at the 0.5 s cadence
+    max_rss_kb: int = 0
     max_uss_kb: int = 0
     max_pss_kb: int = 0
-    cpu_s: float = 0.0  # user + system CPU time at the last sample
+    cpu_s: float = 0.0
     samples: int = 0
     _ps: psutil.Process | None = field(default=None, repr=False)
-    args: list[str] = field(default_factory=list)
-    faulted: bool = False  # killed by the fault schedule: not a failure
-    restarts: int = 0
-    started_at: float = field(default_factory=time.monotonic)
 
-    def sample_rss(self) -> None:
-        """Peak RSS and CPU time so far, and on every tenth call (every 5 s of the supervisor's
-        samples) USS and PSS (psutil reads smaps_rollup); the benchmark reports them."""
-        full = self.samples % 10 == 0
+    def sample(self, pid: int) -> bool:
+        """One sample of ``pid``; False once it is gone (the figures so far are kept)."""
+        full = self.samples % self.full_every == 0
         self.samples += 1
         try:
             if self._ps is None:  # one handle per process: psutil checks it is the same one
-                self._ps = psutil.Process(self.popen.pid)
+                self._ps = psutil.Process(pid)
             ps = self._ps
             with ps.oneshot():
                 if full:
@@ -80,7 +75,21 @@ class Proc:
                 cpu = ps.cpu_times()
                 self.cpu_s = cpu.user + cpu.system
         except (psutil.Error, OSError):
-            pass  # gone: memory and CPU are a report, not a requirement
+            return False  # gone: memory and CPU are a report, not a requirement
+        return True
+
+
+@dataclass
+class Proc:
+    name: str
+    popen: subprocess.Popen | ForkedProc
+    log: Path
+    expected_exit: bool = False  # the world ends by itself; the others are stopped
+    stats: ProcStats = field(default_factory=ProcStats)  # sampled while the mission runs
+    args: list[str] = field(default_factory=list)
+    faulted: bool = False  # killed by the fault schedule: not a failure
+    restarts: int = 0
+    started_at: float = field(default_factory=time.monotonic)
 
     def tail(self, lines: int = 15) -> str:
         try:
@@ -112,7 +121,7 @@ class ProcessGroup:
     def sample_all(self) -> None:
         """Memory and CPU of every current process and of the fork server."""
         for p in [*self.current(), *([self.forker] if self.forker else [])]:
-            p.sample_rss()
+            p.stats.sample(p.popen.pid)
 
     def _env(self) -> dict[str, str]:
         # the child arms Linux's parent-death signal against this pid (dfcoa_net.cli)

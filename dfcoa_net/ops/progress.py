@@ -6,7 +6,8 @@ Called by the supervisor on every turn of its wait and run phases (``run_fleet``
 ``on_poll``). The figures are the fleet's own, heard on the supervisor's session: the agents'
 status (each agent's error to its slot, from its own estimate: the live FCE is the norm of their
 mean, Eq. 6 on estimates, not the recorder's ground-truth figure) and the world's control-loop
-histograms (``telemetry/*/hdr``, p99 read off by the sender). On a terminal it is a rich progress
+histograms (``telemetry/*/hdr``, p99 read off by the sender). A host that runs part of the fleet
+(``--only``) hears the status of its own agents only. On a terminal it is a rich progress
 bar; elsewhere one plain line every ``every_s``.
 """
 
@@ -31,6 +32,7 @@ class UpProgress:
         self.errors: dict[int, tuple[float, float]] = {}  # agent id -> (e_x, e_y), newest
         self.p99_ms: float | None = None
         self._subscribed = False
+        self._share: int | None = None  # how many agents this host runs (--only), None: all
         self._next_line = time.monotonic() + every_s
         self.bar = Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
                             TextColumn("{task.fields[info]}"), console=console,
@@ -68,12 +70,21 @@ class UpProgress:
     def info(self, tick: int) -> str:
         fce, p99 = self.fce_m(), self.p99_ms
         return (f"t {tick * self.dt_s:6.1f} / {self.n_ticks * self.dt_s:.0f} s"
-                + ("" if fce is None else f" | FCE {fce:.2f} m (agents' estimates)")
+                + ("" if fce is None else f" | FCE {fce:.2f} m (" + (
+                    "agents' estimates" if self._share is None else
+                    f"estimates of this host's {self._share} agents") + ")")
                 + ("" if p99 is None else f" | loop p99 {p99:.1f} ms"))
 
     def __call__(self, sup) -> None:
         if not self._subscribed and sup.shell is not None:
-            sup.shell.subscribe("status", keys.all_status(sup.shell.fleet), self._on_status)
+            fleet = sup.shell.fleet
+            # a host with part of the fleet (--only) hears only its own agents: every status
+            # of 64 agents cost each of four hosts' supervisors 4.5 ms of CPU a tick
+            # (bench scale, 64 agents on 4 hosts), 1/16 of a core each for a progress line
+            self._share = None if sup.req.only is None else len(sup.req.selection.agent_ids)
+            for key in ([keys.all_status(fleet)] if self._share is None else
+                        [keys.status(fleet, i) for i in sup.req.selection.agent_ids]):
+                sup.shell.subscribe("status", key, self._on_status)
             sup.shell.subscribe("hdr", keys.all_telemetry(sup.shell.fleet, "hdr"), self._on_hdr)
             self._subscribed = True
         tick = sup.watch.newest_tick()

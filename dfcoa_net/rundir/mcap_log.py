@@ -240,3 +240,24 @@ def read_messages(path: Path) -> Iterator[tuple[str, str, int, bytes]]:
         elif isinstance(rec, Message) and rec.channel_id in channels:
             topic, schema_id = channels[rec.channel_id]
             yield topic, schemas.get(schema_id, ""), rec.log_time, rec.data
+
+
+def received_span(path: Path, kind: str) -> tuple[int, int, int] | None:
+    """When the recorder received the first and the last wire message of ``kind`` (their
+    publish times, Unix ns) and how many there were; None when there is none. A benchmark
+    reads start-up and run time off a recording this way, not off anybody's log."""
+    first = last = None
+    count = 0
+    schemas: dict[int, str] = {}
+    wanted: set[int] = set()
+    for rec in _records(path):
+        if isinstance(rec, Schema):
+            schemas[rec.id] = rec.name.removeprefix("dfcoa.")
+        elif isinstance(rec, Channel) and rec.message_encoding == "msgpack" and \
+                schemas.get(rec.schema_id) == kind:
+            wanted.add(rec.id)
+        elif isinstance(rec, Message) and rec.channel_id in wanted:
+            first = rec.publish_time if first is None else first
+            last = rec.publish_time
+            count += 1
+    return None if first is None else (first, last, count)
