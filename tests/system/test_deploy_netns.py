@@ -28,8 +28,6 @@ import os
 import re
 import shlex
 import shutil
-import socket
-import struct
 import subprocess
 import sys
 import time
@@ -41,6 +39,7 @@ import yaml
 from netutil import metric_differences, run_cli
 
 from dfcoa_net.loader import load_scenario, resolve_scenario
+from dfcoa_net.ops.netns import tcp_links
 from dfcoa_net.ops.procs import stop_process
 from dfcoa_net.rundir.files import scenario_toml
 
@@ -211,19 +210,6 @@ def run_pre(steps: list[tuple[Host, str, list[list[str]]]]) -> None:
                    if i < len(pre)]
         for h, label, p in running:
             assert p.wait(timeout=WAIT_S) == 0, h.log(f"{label}.pre")
-
-
-def tcp_links(pid: int) -> set[tuple[str, int, str, int]]:
-    """The established TCP connections of the network namespace of ``pid`` (local address and
-    port, remote address and port), from /proc/PID/net/tcp."""
-    def addr(field: str) -> tuple[str, int]:
-        ip, port = field.split(":")
-        return socket.inet_ntoa(struct.pack("<I", int(ip, 16))), int(port, 16)
-    try:
-        lines = Path(f"/proc/{pid}/net/tcp").read_text().splitlines()[1:]
-    except OSError:
-        return set()
-    return {(*addr(f[1]), *addr(f[2])) for f in map(str.split, lines) if f[3] == "01"}
 
 
 # ---------------------------------------------------------------- the two hosts
