@@ -58,14 +58,14 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
         sh.ready()
         needed = {("leader", "primary"), ("recorder", "0")} | {
             ("agent", str(i + 1)) for i in range(n)}
-        # every token, and still every token a second later: a process of another mission
-        # hears the digest (twice a second) and leaves in that time (net/mission_check.py)
+        # every token, and still every token a while later: a process of another mission
+        # hears the digest and leaves in that time (net/mission_check.py)
         while True:
             if not box.wait(lambda: needed <= box.alive, net.startup_timeout_s):
                 missing = ", ".join(f"{r} {i}" for r, i in sorted(needed - box.alive))
                 sh.log.error("not alive after %.0f s: %s", net.startup_timeout_s, missing)
                 return 3
-            if sh.stop.wait(1.0) or needed <= box.alive:
+            if sh.stop.wait(mission_check.SETTLE_S) or needed <= box.alive:
                 break
         with box.cond:
             box.changes.clear()  # the start-up arrivals are not news

@@ -87,6 +87,7 @@ class ProcessShell:
         self.drops = DropCounter(log=self.log.warning)
         self._fresh = Freshness()
         self.stop = threading.Event()
+        self._tokens: list = []  # the tokens ``ready`` declared (``withdraw`` takes them back)
         self.world_ended = threading.Event()  # set with ``stop`` when the world ended it
         self.fs: FleetSession | None = None
         self.latency = LatencyBook()
@@ -148,7 +149,17 @@ class ProcessShell:
         """Declare this process's liveliness token (``ident`` overrides the shell's, e.g. a
         standby leader that becomes the primary). Call it after the subscriptions: the token
         is the fleet's readiness protocol, so it must mean ready."""
-        self.fs.declare_alive(self.role, self.ident if ident is None else ident)
+        self._tokens.append(self.fs.declare_alive(self.role, self.ident if ident is None
+                                                  else ident))
+
+    def withdraw(self) -> None:
+        """Undeclare the tokens of ``ready`` now, before the process has closed (a process of
+        another mission: the world must not count it while it leaves)."""
+        while self._tokens:
+            try:
+                self._tokens.pop().undeclare()
+            except Exception:  # noqa: BLE001 - the session is closing: the token goes with it
+                pass
 
     def running(self, poll_s: float) -> bool:
         """Wait up to ``poll_s``; False once the process is asked to stop."""
