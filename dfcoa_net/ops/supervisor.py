@@ -6,11 +6,10 @@ named phases (docs/design.md section 1), like a lifecycle node:
 
 1. configure: pick the router endpoint and the fault schedule's link proxies, compile the
    kernels once;
-2. wait for ready: start the router (unless ``connect`` names one) and join it with the
-   supervisor's own session once it accepts and shows its token; start the roles (recorder,
-   leader, standby, agents, world), each a child process with its log in
-   ``RUN_DIR/logs/<name>.log``; wait until every one has declared its liveliness token and,
-   where the world runs here, its first clock has arrived;
+2. wait for ready: start the router (unless ``connect`` names one) and the roles beside it
+   (recorder, leader, standby, agents, world; with ``connect``, once it answers), each a child
+   with its log in ``RUN_DIR/logs/<name>.log``; join with the supervisor's own session; wait
+   until every one has declared its token and the world (if here) sends its first clock;
 3. run: apply the fault schedule on the world's clock, the restart policy to unexpected deaths,
    sample memory and CPU, until the world exits (the mission ended);
 4. drain: leader and agents leave by themselves, the recorder writes the run directory;
@@ -32,7 +31,6 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 from dfcoa_net.config import Mode, NetworkConfig
 from dfcoa_net.fleet import warm_kernels
@@ -46,7 +44,7 @@ from dfcoa_net.ops.procs import Proc, ProcessGroup, free_port
 from dfcoa_net.ops.request import RunRequest
 from dfcoa_net.ops.security import RunSecurity
 from dfcoa_net.ops.status import write_fleet_file
-from dfcoa_net.rundir.files import EXIT_DISK_FULL
+from dfcoa_net.rundir.files import EXIT_DISK_FULL, nothing_recorded
 
 # a role's liveliness token (role, id) per process name (a router's is outside the fleet)
 _TOKENS = {"recorder": ("recorder", "0"), "leader": ("leader", "primary"),
@@ -216,14 +214,17 @@ class Supervisor:
         return None
 
     def wait_for_ready(self) -> int | None:
-        for step in (self._connect, self._start_roles, self._wait_tokens):
+        # with a router of its own the roles start beside it (they dial until it answers): their
+        # set-up overlaps its start-up; with another host's, only once it answers
+        first = (self._connect, self._start_roles)[::-1 if self.req.connect is None else 1]
+        for step in (*first, self._wait_tokens):
             if (rc := step()) is not None:
                 return rc
         return None
 
     def _connect(self) -> int | None:
-        """Start the router (unless given one) and join the fleet once it accepts us."""
-        router = None if self.req.connect else self.start("router")
+        """Join the fleet once the router (this run's, started here) accepts us."""
+        router = None if self.req.connect else self.group.find("router")
         end = time.monotonic() + self.net.startup_timeout_s
         told = False
         while self.shell is None:
@@ -255,6 +256,8 @@ class Supervisor:
 
     def _start_roles(self) -> int | None:
         sel = self.req.selection
+        if self.req.connect is None:
+            self.start("router")
         for role in ("recorder", "leader"):
             if role in sel.roles:
                 self.start(role)
@@ -399,7 +402,7 @@ def run_fleet(req: RunRequest, echo: Callable[[str], None] = print,
         sup.shut_down()
         if (req.run_dir / "fleet.json").exists():
             sup.write_fleet_file(running=False)
-    if rc and _nothing_recorded(req.run_dir):
+    if rc and nothing_recorded(req.run_dir):
         # a fleet that never started leaves no run directory behind: only its scenario.toml,
         # which this run wrote, was there
         shutil.rmtree(req.run_dir, ignore_errors=True)
@@ -409,12 +412,6 @@ def run_fleet(req: RunRequest, echo: Callable[[str], None] = print,
     res.first_tick_at_s, res.last_tick_at_s = sup.watch.first_at, sup.watch.last_at
     res.last_tick = sup.watch.tick
     return res
-
-
-def _nothing_recorded(run_dir: Path) -> bool:
-    files = [p for p in run_dir.rglob("*") if p.is_file()] if run_dir.is_dir() else []
-    said = [p.name for p in files if p.name != "zygote.log" or p.stat().st_size]  # silent server
-    return sorted(said) in (["scenario.toml"], ["fleet.json", "scenario.toml"])
 
 
 __all__ = ["FleetResult", "Mode", "RunRequest", "run_fleet"]

@@ -154,3 +154,11 @@ class AppendCsv:
 
     def close(self) -> None:
         self._fh.close()
+
+
+def nothing_recorded(run_dir: Path) -> bool:
+    """A run directory that holds only what ``up`` wrote before its fleet started (the scenario,
+    fleet.json) and empty logs (a fork server or a role that never spoke): nothing to keep."""
+    files = [p for p in run_dir.rglob("*") if p.is_file()] if run_dir.is_dir() else []
+    said = [p.name for p in files if p.suffix != ".log" or p.stat().st_size]
+    return sorted(said) in (["scenario.toml"], ["fleet.json", "scenario.toml"])
