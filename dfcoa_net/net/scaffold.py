@@ -128,7 +128,7 @@ class ProcessShell:
             except SessionError:
                 if time.monotonic() >= end or self.stop.is_set():
                     raise
-                time.sleep(0.05)  # a router starting beside it answers within 0.5 s
+                time.sleep(0.05)  # up starts the roles beside their router: soon there
 
     def __exit__(self, *exc) -> None:
         if self._telemetry is not None:  # the last, partial interval goes out too

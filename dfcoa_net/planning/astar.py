@@ -152,7 +152,8 @@ class GridPlanner:
     # ------------------------------------------------------------------ checks
     def _node(self, cell, what: str) -> int:
         try:
-            c, r = (int(v) for v in cell)
+            c, r = cell  # unpacked, then converted: a generator here cost 0.5 us a plan
+            c, r = int(c), int(r)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{what} must be a (col, row) pair of integers, got {cell!r}") from exc
         if not (0 <= c < self.cols and 0 <= r < self.rows):
@@ -162,15 +163,12 @@ class GridPlanner:
             raise ValueError(f"{what} (col={c}, row={r}) is on a blocked cell")
         return (r + 1) * self.width + (c + 1)
 
-    def _cells(self, nodes: np.ndarray) -> tuple[list[Cell], np.ndarray]:
-        """The path as (col, row) cells, and as a (K, 2) float array of the same cells."""
-        rows, cols = np.divmod(nodes, self.width)
-        rows -= 1  # the padded frame's first row and column are the padding
-        cols -= 1
-        xy = np.empty((len(nodes), 2))
-        xy[:, 0] = cols
-        xy[:, 1] = rows
-        return list(zip(cols.tolist(), rows.tolist(), strict=True)), xy
+    def _cells(self, nodes: np.ndarray) -> tuple[list[Cell], float]:
+        """The path as (col, row) cells, and its length in cells (``path_length``'s figure)."""
+        cols, rows, seg = kernels.path_cells(nodes, self.width)
+        # add.reduce is seg.sum() without its Python wrapper (0.3 us of a small map's plan)
+        return list(zip(cols.tolist(), rows.tolist(), strict=True)), float(
+            np.add.reduce(seg)) if len(seg) else 0.0
 
     def visible(self, a: Cell, b: Cell) -> bool:
         """Line of sight between two free cells (supercover, no corner cutting)."""
@@ -187,6 +185,9 @@ class GridPlanner:
     def search_args(self, start: Cell, goal: Cell, method: str = "classic", **params) -> tuple:
         """The arguments of one plan's compiled search: ``kernels.search(*args)`` is the search
         alone (no checks, no conversions), what ``dfcoa-net bench plan`` times as the kernel."""
+        return self._search_args(start, goal, method, params)
+
+    def _search_args(self, start: Cell, goal: Cell, method: str, params: dict) -> tuple:
         s = self._node(start, "start")
         g = self._node(goal, "goal")
         if method == "classic":
@@ -208,13 +209,13 @@ class GridPlanner:
 
     def plan(self, start: Cell, goal: Cell, method: str = "classic", **params) -> PlanResult:
         """Plan from ``start`` to ``goal`` (cells). See ``plan`` for the parameters."""
-        args = self.search_args(start, goal, method, **params)
+        args = self._search_args(start, goal, method, params)
         t0 = time.perf_counter()
         nodes, expanded, code = kernels.search(*args)
-        path, xy = self._cells(nodes)
+        path, length = self._cells(nodes)
         seconds = time.perf_counter() - t0
         return PlanResult(
-            path=path, length=path_length(xy), expanded=int(expanded), seconds=seconds,
+            path=path, length=length, expanded=int(expanded), seconds=seconds,
             found=code != kernels.NOT_FOUND, method=method, saw_goal=code == kernels.SAW_GOAL,
             clearance_of=self.clearance,
         )

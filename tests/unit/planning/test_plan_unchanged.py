@@ -15,7 +15,7 @@ import pytest
 from dfcoa_net.bench.plan import _improved_params, _movingai_cases, _scenario_case, scenario_case
 from dfcoa_net.loader import load_scenario, resolve_scenario
 from dfcoa_net.maps import load_movingai_blocked
-from dfcoa_net.planning import GridPlanner, kernels, plan
+from dfcoa_net.planning import GridPlanner, kernels, path_length, plan
 
 GOLDEN = json.loads((Path(__file__).with_name("golden_plans.json")).read_text())
 
@@ -86,3 +86,16 @@ def test_the_clearance_is_measured_when_read():
     assert calls == []
     assert res.min_clearance_cells == pytest.approx(2.0) and res.min_clearance_cells == 2.0
     assert len(calls) == 1  # kept once measured
+
+
+def test_the_compiled_path_conversion_gives_path_length_bit_for_bit():
+    """``kernels.path_cells`` replaced numpy's divmod and ``path_length``: the same cells and
+    the same length, to the last bit, on random walks of every size up to 300 vertices."""
+    rng = np.random.default_rng(3)
+    gp = GridPlanner(np.zeros((40, 50), dtype=bool))
+    for n in range(0, 300):
+        cells = np.stack([rng.integers(0, 50, n), rng.integers(0, 40, n)], axis=1)
+        nodes = (cells[:, 1] + 1) * gp.width + cells[:, 0] + 1
+        path, length = gp._cells(nodes.astype(np.int64))
+        assert path == [tuple(c) for c in cells.tolist()]
+        assert length == path_length(cells)
