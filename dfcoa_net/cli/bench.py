@@ -214,3 +214,21 @@ def bench_scale(
         save_scale_bench(r, json_out)
     table = scale_table(r)
     show([table], table.markdown() if markdown else None)
+
+
+@bench_app.command("shm")
+def bench_shm(
+    rounds: Annotated[int, typer.Option(min=10, max=100_000, help="Round trips per size "
+                                        "and transport.")] = 400,
+    markdown: MarkdownOpt = False,
+) -> None:
+    """Zenoh's shared-memory transport against TCP: a ping-pong between two processes
+    through one router on loopback, a scan-sized payload and larger ones."""
+    from dfcoa_net.bench.shm import run_shm_bench, shm_table
+
+    try:
+        rows = run_shm_bench(rounds)
+    except RuntimeError as exc:
+        raise fail(f"bench shm: {exc}") from exc
+    table = shm_table(rows, rounds)
+    show([table], table.markdown() if markdown else None)

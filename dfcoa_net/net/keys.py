@@ -95,6 +95,11 @@ def events(fleet: str) -> str:
 TELEMETRY = ("hdr", "seqs")
 
 
+def bench(fleet: str, word: str) -> str:
+    """A benchmark's own topic (``dfcoa-net bench shm``: ping/tcp, pong/shm, ...)."""
+    return f"{_base(fleet)}/bench/{word}"
+
+
 def telemetry(fleet: str, source: str, kind: str) -> str:
     """One process's interval telemetry: ``hdr`` (its latency histograms) or ``seqs`` (what
     it counted of the sequence numbers it received), e.g. ``dfcoa/default/telemetry/agent3/hdr``."""

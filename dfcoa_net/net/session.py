@@ -106,6 +106,28 @@ class SessionError(RuntimeError):
     """A session that could not be opened: no router there, or credentials refused."""
 
 
+class ShmPayloads:
+    """Payloads placed in a shared-memory pool of this process (zenoh's SHM provider, its
+    POSIX backend): ``put`` one instead of bytes and a subscriber on this host maps it, no copy
+    through the TCP link (``dfcoa-net bench shm`` measures whether that pays; docs/design.md
+    section 1, "Lean processes"). A full pool is garbage-collected (buffers every receiver has
+    released) and the allocation tried once more."""
+
+    def __init__(self, pool_bytes: int):
+        from zenoh.shm import ShmProvider
+
+        self._provider = ShmProvider.default_backend(int(pool_bytes))
+
+    def __call__(self, data: bytes):
+        try:
+            buf = self._provider.alloc(len(data))
+        except zenoh.ZError:
+            self._provider.garbage_collect()
+            buf = self._provider.alloc(len(data))
+        buf[:] = data
+        return buf
+
+
 class StampedPublisher:
     """A Zenoh publisher whose every ``put`` carries the next number of its own sequence."""
 
@@ -114,7 +136,8 @@ class StampedPublisher:
         self._seq = itertools.count(1)
         self._lock = threading.Lock()  # two threads may publish on one key (the agent's)
 
-    def put(self, payload: bytes) -> None:
+    def put(self, payload) -> None:
+        """``payload``: bytes, or a buffer of ``ShmPayloads``."""
         with self._lock:
             self._pub.put(payload, attachment=stamp(next(self._seq), self._reliable,
                                                     self._name))
