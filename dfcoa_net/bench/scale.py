@@ -41,6 +41,7 @@ from dfcoa_net.ops.procs import ProcStats, stop_process
 CLIENT_PORT = 7447  # each host's router, for the processes of that host (its loopback)
 LINK_PORT = 7448  # router 1's TLS listener for the other hosts' routers
 STARTUP_BOUND_S = 300.0  # launch to clock 0: a first run compiles the kernels (~15 s)
+UNSETTLED = ("zygote", "other", "gone")  # names a process may have before it names itself
 
 
 @dataclass
@@ -63,11 +64,16 @@ class HostProcs:
         except psutil.Error:
             kids = []
         for ps in kids:
-            if ps.pid not in self.stats:
+            known = self.stats.get(ps.pid)
+            # a child just forked still carries the fork server's name until it names itself
+            # (a first sample there labelled an agent "zygote" once in CI): asked again then
+            if known is None or known[0] in UNSETTLED:
                 roots.append((ps.pid, _name(ps)))
         for pid, name in roots:
             if pid not in self.stats:
                 self.stats[pid] = (name, ProcStats(full_every=10))
+            elif self.stats[pid][0] != name:
+                self.stats[pid] = (name, self.stats[pid][1])
         for pid, (_label, st) in self.stats.items():
             if st.sample(pid):
                 self.cpu.setdefault(pid, []).append((time.time(), st.cpu_s))
