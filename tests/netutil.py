@@ -129,3 +129,18 @@ def ticking(run_dir: Path) -> bool:
 
     mcap = Path(run_dir) / "run.mcap"
     return mcap.exists() and any(kind == "clock" for _t, kind, _s, _p in read_messages(mcap))
+
+
+def require_netns() -> None:
+    """Network namespaces can be made here (root, iproute2), or the test goes no further: in
+    CI, which runs as root, their absence is a failure; in a developer's unprivileged
+    checkout a skip that says what is missing."""
+    import pytest
+
+    from dfcoa_net.ops.netns import missing_privilege
+
+    why = missing_privilege()
+    if why and os.environ.get("CI"):
+        pytest.fail(f"needs {why}")
+    if why:
+        pytest.skip(f"needs {why} (CI runs it)")

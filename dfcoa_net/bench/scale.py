@@ -36,55 +36,59 @@ import psutil
 from dfcoa_net.config import Mode, NetworkConfig, Scenario
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.ops.netns import NetnsLab, tcp_links
-from dfcoa_net.ops.procs import ProcStats, stop_process
+from dfcoa_net.ops.procs import ProcStats, log_tail, stop_process
 
 CLIENT_PORT = 7447  # each host's router, for the processes of that host (its loopback)
 LINK_PORT = 7448  # router 1's TLS listener for the other hosts' routers
-STARTUP_BOUND_S = 300.0  # launch to clock 0: a first run compiles the kernels (~15 s)
+STARTUP_BOUND_S = 300.0  # launch to clock 0: a first run compiles the kernels (12.5 s here)
 UNSETTLED = ("zygote", "other", "gone")  # names a process may have before it names itself
 
 
 @dataclass
+class Watched:
+    """One process seen from outside: its name, its kernel figures, and (Unix time, CPU
+    seconds) of each sample: the CPU spent while the mission ran is the difference across the
+    run's window, start-up (imports, kernels, plan) left out."""
+
+    name: str
+    stats: ProcStats = field(default_factory=lambda: ProcStats(full_every=10))
+    cpu: list[tuple[float, float]] = field(default_factory=list)
+
+    def run_cpu_s(self, t0: float, t1: float) -> tuple[float, float]:
+        """CPU seconds between the first and the last sample inside [t0, t1] (the run), and
+        the wall time between them: start-up and shut-down are left out."""
+        inside = [h for h in self.cpu if t0 <= h[0] <= t1]
+        if len(inside) < 2:
+            return 0.0, 0.0
+        return inside[-1][1] - inside[0][1], inside[-1][0] - inside[0][0]
+
+
+@dataclass
 class HostProcs:
-    """The processes of one host, found from its ``up`` and its router (their pids), each
-    sampled from outside."""
+    """The processes of one host, found from its ``up`` and its router (their pids)."""
 
     index: int
     up: subprocess.Popen
     router: subprocess.Popen
-    stats: dict[int, tuple[str, ProcStats]] = field(default_factory=dict)
-    # (Unix time, CPU seconds) of each sample: the CPU spent while the mission ran is the
-    # difference across the run's window, start-up (imports, kernels, plan) left out
-    cpu: dict[int, list[tuple[float, float]]] = field(default_factory=dict)
+    procs: dict[int, Watched] = field(default_factory=dict)
 
     def sample(self) -> None:
-        roots = [(self.router.pid, "router"), (self.up.pid, "supervisor")]
+        found = [(self.router.pid, "router"), (self.up.pid, "supervisor")]
         try:
             kids = psutil.Process(self.up.pid).children(recursive=True)
         except psutil.Error:
             kids = []
         for ps in kids:
-            known = self.stats.get(ps.pid)
+            known = self.procs.get(ps.pid)
             # a child just forked still carries the fork server's name until it names itself
             # (a first sample there labelled an agent "zygote" once in CI): asked again then
-            if known is None or known[0] in UNSETTLED:
-                roots.append((ps.pid, _name(ps)))
-        for pid, name in roots:
-            if pid not in self.stats:
-                self.stats[pid] = (name, ProcStats(full_every=10))
-            elif self.stats[pid][0] != name:
-                self.stats[pid] = (name, self.stats[pid][1])
-        for pid, (_label, st) in self.stats.items():
-            if st.sample(pid):
-                self.cpu.setdefault(pid, []).append((time.time(), st.cpu_s))
-
-    def run_cpu_s(self, pid: int, t0: float, t1: float) -> tuple[float, float]:
-        """CPU seconds of ``pid`` between its first and its last sample inside [t0, t1] (the
-        run), and the wall time between them: start-up and shut-down are left out."""
-        inside = [h for h in self.cpu.get(pid, []) if t0 <= h[0] <= t1]
-        if len(inside) < 2:
-            return 0.0, 0.0
-        return inside[-1][1] - inside[0][1], inside[-1][0] - inside[0][0]
+            if known is None or known.name in UNSETTLED:
+                found.append((ps.pid, _name(ps)))
+        for pid, name in found:
+            self.procs.setdefault(pid, Watched(name)).name = name
+        for pid, w in self.procs.items():
+            if w.stats.sample(pid):
+                w.cpu.append((time.time(), w.stats.cpu_s))
 
 
 def _name(ps: psutil.Process) -> str:
@@ -148,11 +152,12 @@ def run_scale_bench(scenario: Scenario, grid: OccupancyGrid, n_hosts: int, sim_s
             net = NetworkConfig()
             lease = net.lockstep_lease_s if mode == Mode.lockstep else net.lease_s
             hosts: list[HostProcs] = []
+            routers: list[subprocess.Popen] = []
             say(f"{n_hosts} hosts ({', '.join(lab.address(i) for i in range(n_hosts))}): "
                 f"a router each, then up --only {' | '.join(host_shares(n, n_hosts))}")
             launched = time.time()
             try:
-                routers = [_popen(lab, i, tmp, "router", [
+                routers += [_popen(lab, i, tmp, "router", [
                     "router", "--secrets", str(secrets.root), "--name", f"h{i + 1}",
                     "--lease-s", f"{lease:g}", "--listen", f"tcp/127.0.0.1:{CLIENT_PORT}",
                     *(["--listen", f"tls/{lab.address(0)}:{LINK_PORT}"] if i == 0 else
@@ -169,25 +174,26 @@ def run_scale_bench(scenario: Scenario, grid: OccupancyGrid, n_hosts: int, sim_s
             finally:
                 for h in hosts:
                     stop_process(h.up, 30.0)
-                for r in routers if "routers" in locals() else []:
+                for r in routers:
                     stop_process(r, 20.0)
         rcs = [h.up.returncode for h in hosts]
         run_dir = tmp / "host1" / "run"
         if not (run_dir / "metrics.json").exists():
             raise RuntimeError(f"host 1 wrote no metrics.json (exit codes {rcs})\n"
-                               + _tail(tmp / "host1.up.log"))
+                               + log_tail(tmp / "host1.up.log"))
         metrics = json.loads((run_dir / "metrics.json").read_text())
         span = _clock_span(run_dir / "run.mcap")
     ticks = metrics["ticks"]
-    first_ns, last_ns, _count = span
+    first_ns, last_ns = span
     run_wall = (last_ns - first_ns) / 1e9 * ticks / max(ticks - 1, 1)
     procs = []
     for h in hosts:
-        for pid, (name, st) in h.stats.items():
-            if len(h.cpu.get(pid, [])) < 2:
+        for w in h.procs.values():
+            if len(w.cpu) < 2:
                 continue  # alive under a second: the fork server's go-between, not the fleet
-            cpu_run, window = h.run_cpu_s(pid, first_ns / 1e9, last_ns / 1e9)
-            procs.append({"host": h.index + 1, "name": name, "rss_mb": st.max_rss_kb / 1024,
+            cpu_run, window = w.run_cpu_s(first_ns / 1e9, last_ns / 1e9)
+            st = w.stats
+            procs.append({"host": h.index + 1, "name": w.name, "rss_mb": st.max_rss_kb / 1024,
                           "uss_mb": st.max_uss_kb / 1024, "pss_mb": st.max_pss_kb / 1024,
                           "cpu_s": st.cpu_s, "run_cpu_s": cpu_run, "run_window_s": window,
                           "run_ticks": window / run_wall * ticks if run_wall > 0 else 0.0})
@@ -225,11 +231,11 @@ def _watch(hosts: list[HostProcs], lab: NetnsLab, sc: Scenario, mode: Mode, spee
         now = time.monotonic()
         if now > end:
             raise RuntimeError(f"the run did not end within {end - now + run_bound:.0f} s\n"
-                               + _tail(tmp / "host1.up.log"))
+                               + log_tail(tmp / "host1.up.log"))
         dead = [h.index + 1 for h in hosts if h.router.poll() is not None]
         if dead:
             raise RuntimeError(f"the router of host {dead[0]} died\n"
-                               + _tail(tmp / f"host{dead[0]}.router.log"))
+                               + log_tail(tmp / f"host{dead[0]}.router.log"))
         for h in hosts:
             links |= {(h.index + 1, others[c[2]], c[3]) for c in tcp_links(h.router.pid)
                       if c[2] in others}
@@ -238,7 +244,7 @@ def _watch(hosts: list[HostProcs], lab: NetnsLab, sc: Scenario, mode: Mode, spee
                 h.sample()
             next_sample = now + sample_s
         if now >= next_say:
-            say(_tail(tmp / "host1.up.log", 1))
+            say(log_tail(tmp / "host1.up.log", 1))
             next_say = now + 10.0
         time.sleep(0.2)
     for h in hosts:
@@ -246,7 +252,7 @@ def _watch(hosts: list[HostProcs], lab: NetnsLab, sc: Scenario, mode: Mode, spee
     return links
 
 
-def _clock_span(mcap: Path) -> tuple[int, int, int]:
+def _clock_span(mcap: Path) -> tuple[int, int]:
     from dfcoa_net.rundir.mcap_log import received_span
 
     span = received_span(mcap, "clock") if mcap.exists() else None
@@ -259,13 +265,6 @@ def _differences(got: dict, ref: dict) -> list[tuple]:
     from dfcoa_net.metrics.compare import metric_differences
 
     return [d for d in metric_differences(got, ref) if d[0] != ".mode"]
-
-
-def _tail(path: Path, lines: int = 20) -> str:
-    try:
-        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
-    except OSError:
-        return f"({path}: no log)"
 
 
 def _per_role(r: dict) -> dict[str, list[dict]]:

@@ -17,6 +17,8 @@ import sys
 import threading
 import time
 
+import numpy as np
+
 from dfcoa_net.config import NetworkConfig
 from dfcoa_net.net import keys
 from dfcoa_net.net.session import FleetSession, SessionError, ShmPayloads
@@ -65,14 +67,11 @@ def run_shm_bench(rounds: int = 400, sizes: tuple[int, ...] = SIZES) -> list[dic
 
 def _session(endpoint: str, name: str, wait_s: float = 60.0) -> FleetSession:
     """A session on the benchmark's router, which may not listen yet."""
-    end = time.monotonic() + wait_s
-    while True:
-        try:
-            return FleetSession(NetworkConfig(fleet=FLEET, connect=[endpoint]), name=name)
-        except SessionError:
-            if time.monotonic() > end:
-                raise RuntimeError(f"no router at {endpoint}") from None
-            time.sleep(0.1)
+    try:
+        return FleetSession.dial(NetworkConfig(fleet=FLEET, connect=[endpoint]), name=name,
+                                 wait_s=wait_s, every_s=0.1)
+    except SessionError:
+        raise RuntimeError(f"no router at {endpoint}") from None
 
 
 def _ping(endpoint: str, rounds: int, sizes, peer: subprocess.Popen) -> list[dict]:
@@ -105,14 +104,9 @@ def _ping(endpoint: str, rounds: int, sizes, peer: subprocess.Popen) -> list[dic
                     if t is None or got[-1] != data:
                         raise RuntimeError(f"{m}: a {size}-byte ping came back wrong or not")
                     times[m].append(t * 1e6)
-            rows.append({"bytes": size, **{f"{m}_{q}": _q(times[m], q) for m in MODES
-                                           for q in (50, 90)}})
+            rows.append({"bytes": size, **{f"{m}_{q}": float(np.percentile(times[m], q))
+                                           for m in MODES for q in (50, 90)}})
     return rows
-
-
-def _q(xs: list[float], q: int) -> float:
-    ys = sorted(xs)
-    return ys[min(len(ys) - 1, len(ys) * q // 100)]
 
 
 def shm_table(rows: list[dict], rounds: int):

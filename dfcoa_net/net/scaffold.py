@@ -33,7 +33,7 @@ from dfcoa_net.config import NetworkConfig
 from dfcoa_net.metrics.latency import LatencyBook
 from dfcoa_net.net import keys, messages
 from dfcoa_net.net.gate import DropCounter, Freshness
-from dfcoa_net.net.session import FleetSession, SessionError
+from dfcoa_net.net.session import FleetSession
 from dfcoa_net.net.validate import DecodeError
 from dfcoa_net.state import LatencyInterval, SeqCounts
 
@@ -120,15 +120,10 @@ class ProcessShell:
     def _open(self) -> FleetSession:
         """The first session, retried for ``retry_s`` while nobody accepts it: on a loaded
         machine a role process can dial its router before the router answers (one role of a
-        fleet gave up on its only attempt in CI with two other fleets on the same 2 cores)."""
-        end = time.monotonic() + (self._retry_s if self._mode == "client" else 0.0)
-        while True:
-            try:
-                return FleetSession(self.net, self._mode, self.name)
-            except SessionError:
-                if time.monotonic() >= end or self.stop.is_set():
-                    raise
-                time.sleep(0.05)  # up starts the roles beside their router: soon there
+        fleet gave up on its only attempt in CI with two other fleets on the same 2 cores), and
+        ``up`` starts the roles beside their router."""
+        return FleetSession.dial(self.net, self._mode, self.name,
+                                 self._retry_s if self._mode == "client" else 0.0, self.stop)
 
     def __exit__(self, *exc) -> None:
         if self._telemetry is not None:  # the last, partial interval goes out too

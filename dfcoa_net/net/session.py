@@ -19,6 +19,7 @@ import json
 import logging
 import os
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -165,6 +166,22 @@ class FleetSession:
         # this incarnation's publisher name in every stamp (a restart is a new publisher)
         self.publisher_name = f"{name}-{os.getpid()}"[-32:]
         self.seqs = SeqBook()
+
+    @classmethod
+    def dial(cls, net: NetworkConfig, mode: str = "client", name: str = "process",
+             wait_s: float = 0.0, stop: threading.Event | None = None,
+             every_s: float = 0.05) -> FleetSession:
+        """A session, retried every ``every_s`` for ``wait_s`` while nobody accepts it (a
+        router starting beside this process; ``stop`` set: give up at once). Raises the last
+        ``SessionError``."""
+        end = time.monotonic() + wait_s
+        while True:
+            try:
+                return cls(net, mode, name)
+            except SessionError:
+                if time.monotonic() >= end or (stop is not None and stop.is_set()):
+                    raise
+                time.sleep(every_s)
 
     def subscribe(self, key: str, callback: Callable[[str, bytes], None]):
         """Subscribe ``callback(key, payload_bytes)``; every sample's stamp is counted."""

@@ -152,7 +152,7 @@ class GridPlanner:
     # ------------------------------------------------------------------ checks
     def _node(self, cell, what: str) -> int:
         try:
-            c, r = cell  # unpacked, then converted: a generator here cost 0.5 us a plan
+            c, r = cell  # unpacked, then converted: a generator cost 0.13 us more per cell
             c, r = int(c), int(r)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{what} must be a (col, row) pair of integers, got {cell!r}") from exc
@@ -166,9 +166,8 @@ class GridPlanner:
     def _cells(self, nodes: np.ndarray) -> tuple[list[Cell], float]:
         """The path as (col, row) cells, and its length in cells (``path_length``'s figure)."""
         cols, rows, seg = kernels.path_cells(nodes, self.width)
-        # add.reduce is seg.sum() without its Python wrapper (0.3 us of a small map's plan)
-        return list(zip(cols.tolist(), rows.tolist(), strict=True)), float(
-            np.add.reduce(seg)) if len(seg) else 0.0
+        return list(zip(cols.tolist(), rows.tolist(), strict=True)), float(seg.sum()) if len(
+            seg) else 0.0
 
     def visible(self, a: Cell, b: Cell) -> bool:
         """Line of sight between two free cells (supercover, no corner cutting)."""

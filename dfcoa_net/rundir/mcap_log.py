@@ -227,9 +227,8 @@ def read_metadata(path: Path) -> dict[str, dict[str, str]]:
     return {rec.name: dict(rec.metadata) for rec in _records(path) if isinstance(rec, Metadata)}
 
 
-def read_messages(path: Path) -> Iterator[tuple[str, str, int, bytes]]:
-    """(topic, kind, log_time_ns, payload) of the wire messages (msgpack) in file order; a
-    truncated tail ends the iteration."""
+def _wire_records(path: Path) -> Iterator[tuple[str, str, Message]]:
+    """(topic, kind, record) of every wire message (msgpack) in file order."""
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, int]] = {}
     for rec in _records(path):
@@ -239,25 +238,19 @@ def read_messages(path: Path) -> Iterator[tuple[str, str, int, bytes]]:
             channels[rec.id] = (rec.topic, rec.schema_id)
         elif isinstance(rec, Message) and rec.channel_id in channels:
             topic, schema_id = channels[rec.channel_id]
-            yield topic, schemas.get(schema_id, ""), rec.log_time, rec.data
+            yield topic, schemas.get(schema_id, ""), rec
 
 
-def received_span(path: Path, kind: str) -> tuple[int, int, int] | None:
+def read_messages(path: Path) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, kind, log_time_ns, payload) of the wire messages (msgpack) in file order; a
+    truncated tail ends the iteration."""
+    for topic, kind, rec in _wire_records(path):
+        yield topic, kind, rec.log_time, rec.data
+
+
+def received_span(path: Path, kind: str) -> tuple[int, int] | None:
     """When the recorder received the first and the last wire message of ``kind`` (their
-    publish times, Unix ns) and how many there were; None when there is none. A benchmark
-    reads start-up and run time off a recording this way, not off anybody's log."""
-    first = last = None
-    count = 0
-    schemas: dict[int, str] = {}
-    wanted: set[int] = set()
-    for rec in _records(path):
-        if isinstance(rec, Schema):
-            schemas[rec.id] = rec.name.removeprefix("dfcoa.")
-        elif isinstance(rec, Channel) and rec.message_encoding == "msgpack" and \
-                schemas.get(rec.schema_id) == kind:
-            wanted.add(rec.id)
-        elif isinstance(rec, Message) and rec.channel_id in wanted:
-            first = rec.publish_time if first is None else first
-            last = rec.publish_time
-            count += 1
-    return None if first is None else (first, last, count)
+    publish times, Unix ns); None when there is none. A benchmark reads start-up and run time
+    off a recording this way, not off anybody's log."""
+    times = [rec.publish_time for _t, k, rec in _wire_records(path) if k == kind]
+    return (times[0], times[-1]) if times else None

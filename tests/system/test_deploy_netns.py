@@ -36,7 +36,7 @@ from pathlib import Path
 import json5
 import pytest
 import yaml
-from netutil import metric_differences, run_cli
+from netutil import metric_differences, require_netns, run_cli
 
 from dfcoa_net.loader import load_scenario, resolve_scenario
 from dfcoa_net.ops.netns import tcp_links
@@ -222,13 +222,7 @@ def _ip(*args: str) -> None:
 def netns():
     """Two network namespaces on a veth pair; the processes started in them. Teardown stops
     every process by its pid, then removes the namespaces and the veth pair."""
-    missing = ("root: two network namespaces (ip netns add) stand for two hosts"
-               if os.geteuid() != 0 else "the ip command (iproute2) for the network namespaces"
-               if shutil.which("ip") is None else None)
-    if missing and os.environ.get("CI"):  # CI runs as root: there, a missing one is a failure
-        pytest.fail(f"needs {missing}")
-    if missing:  # a developer's unprivileged checkout; CI always runs it
-        pytest.skip(f"needs {missing}")
+    require_netns()
     tag = str(os.getpid())
     names = {h: f"dfcoa-{h}-{tag}" for h in "ab"}
     veth = {h: f"df{h}{tag}" for h in "ab"}

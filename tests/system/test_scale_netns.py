@@ -10,16 +10,15 @@ afterwards, also after a failure.
 
 from __future__ import annotations
 
-import os
 import subprocess
 
 import pytest
+from netutil import require_netns
 
 from dfcoa_net.bench.scale import CLIENT_PORT, LINK_PORT, run_scale_bench, scale_table
 from dfcoa_net.config import Mode
 from dfcoa_net.loader import load_scenario, resolve_scenario
 from dfcoa_net.maps import grid_from_config
-from dfcoa_net.ops.netns import missing_privilege
 
 
 def _namespaces() -> set[str]:
@@ -29,11 +28,7 @@ def _namespaces() -> set[str]:
 
 @pytest.mark.slow
 def test_eight_agents_on_four_namespace_hosts_equal_simulate():
-    why = missing_privilege()
-    if why and os.environ.get("CI"):  # CI runs as root: there, a missing one is a failure
-        pytest.fail(f"needs {why}")
-    if why:
-        pytest.skip(f"needs {why}")
+    require_netns()
     sc, base = load_scenario(resolve_scenario("open60"))
     sc = sc.with_overrides(**{"formation.n_agents": 8})
     before = _namespaces()

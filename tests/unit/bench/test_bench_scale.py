@@ -3,9 +3,7 @@ a process spent while the mission ran (its samples inside the run's window)."""
 
 from __future__ import annotations
 
-import subprocess
-
-from dfcoa_net.bench.scale import HostProcs, host_shares, scale_table
+from dfcoa_net.bench.scale import Watched, host_shares, scale_table
 from dfcoa_net.ops.request import Selection
 
 
@@ -22,13 +20,12 @@ def test_host_one_runs_the_mission_roles_and_the_agents_split_evenly():
 
 
 def test_cpu_of_the_run_leaves_start_up_and_shut_down_out():
-    h = HostProcs(0, subprocess.Popen.__new__(subprocess.Popen),
-                  subprocess.Popen.__new__(subprocess.Popen))
+    w = Watched("world")
     # start-up burns 5 s of CPU before t = 10; the run 0.5 s of CPU per second from 10 to 20
-    h.cpu[7] = [(9.0, 5.0), (11.0, 5.5), (15.0, 7.5), (19.0, 9.5), (21.0, 12.0)]
-    assert h.run_cpu_s(7, 10.0, 20.0) == (4.0, 8.0)
-    assert h.run_cpu_s(7, 11.5, 14.0) == (0.0, 0.0)  # no two samples inside: nothing claimed
-    assert h.run_cpu_s(8, 0.0, 99.0) == (0.0, 0.0)
+    w.cpu = [(9.0, 5.0), (11.0, 5.5), (15.0, 7.5), (19.0, 9.5), (21.0, 12.0)]
+    assert w.run_cpu_s(10.0, 20.0) == (4.0, 8.0)
+    assert w.run_cpu_s(11.5, 14.0) == (0.0, 0.0)  # no two samples inside: nothing claimed
+    assert Watched("agent1").run_cpu_s(0.0, 99.0) == (0.0, 0.0)
 
 
 def test_the_table_gives_cpu_per_tick_per_role_and_the_comparison():
