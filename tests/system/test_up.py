@@ -314,8 +314,11 @@ def test_a_host_started_from_another_scenario_refuses_to_join(tmp_path):
         router.stop()
     out = host2.stdout + host2.stderr
     assert host2.returncode != 0 and "Traceback" not in out, out[-3000:]
-    log = (tmp_path / "host2" / "logs" / "agent1.log").read_text()
-    assert "is not the mission the world runs" in log and "same scenario file" in log
+    # the first agent to hear the world ends its host's run: the others may be stopped before
+    # they hear it (CI once stopped agent1 with an empty log)
+    logs = [p.read_text() for p in sorted((tmp_path / "host2" / "logs").glob("agent*.log"))]
+    refused = [log for log in logs if "is not the mission the world runs" in log]
+    assert refused and all("same scenario file" in log for log in refused), logs
     # up shows the failing agent's log (its console may wrap the line)
     assert "is not the mission the world runs" in " ".join(out.split())
     assert not ticking(tmp_path / "host1")
