@@ -232,3 +232,24 @@ def bench_shm(
         raise fail(f"bench shm: {exc}") from exc
     table = shm_table(rows, rounds)
     show([table], table.markdown() if markdown else None)
+
+
+@bench_app.command("codec")
+def bench_codec(
+    scenario: Annotated[str, typer.Argument(help="Scenario (its beam count and fleet size).")]
+    = "scenario1",
+    agents: Annotated[int | None, typer.Option(min=1, max=256, show_default=False,
+                                               help="Fleet size of the truth frame.")] = None,
+    calls: Annotated[int, typer.Option(min=10, max=1_000_000, help="Calls per timed batch.")]
+    = 2000,
+    repeats: Annotated[int, typer.Option(min=1, max=100, help="Timed batches (the median is "
+                                         "kept).")] = 7,
+    markdown: MarkdownOpt = False,
+) -> None:
+    """The wire codec on every message of a tick: encode and strict decode against a bare
+    msgpack unpack of the same payload."""
+    from dfcoa_net.bench.codec import codec_table, run_codec_bench
+
+    sc, _grid = load(scenario, fleet_overrides(agents))
+    table = codec_table(run_codec_bench(sc, calls, repeats), calls, repeats)
+    show([table], table.markdown() if markdown else None)

@@ -88,8 +88,9 @@ _ARRAY_KEYS = dict.fromkeys(("dtype", "shape", "data"))
 
 def unpack_array(topic: str, name: str, wire: object, dtype: str, shape: tuple) -> np.ndarray:
     """Validate a wire array (the map ``{"dtype", "shape", "data"}``) against ``dtype`` and
-    ``shape`` and return an owned, writable, native-order copy. ``shape`` entries are an exact
-    int or an inclusive ``(lo, hi)`` range."""
+    ``shape`` and return it as a read-only view of the payload's bytes: no copy (a message is
+    frozen, its arrays too), except on a big-endian host, where it is swapped into an owned
+    copy. ``shape`` entries are an exact int or an inclusive ``(lo, hi)`` range."""
     if type(wire) is not dict:
         raise DecodeError(topic, "type", f"{name}: {type(wire).__name__}, not an array map")
     check_keys(topic, wire, _ARRAY_KEYS)
@@ -112,8 +113,8 @@ def unpack_array(topic: str, name: str, wire: object, dtype: str, shape: tuple) 
                                           f"{dtype} x {wshape}")
     if dt.kind == "b" and data.translate(None, b"\x00\x01"):
         raise DecodeError(topic, "value", f"{name}: bool bytes other than 0/1")
-    arr = np.frombuffer(data, dtype=dt).reshape(wshape)
-    return arr.astype(dt.newbyteorder("="), copy=True)
+    arr = np.frombuffer(data, dtype=dt).reshape(wshape)  # bytes are immutable: read-only
+    return arr if dt.isnative else arr.astype(dt.newbyteorder("="))
 
 
 def check_values(topic: str, name: str, a: np.ndarray, bound: float) -> None:

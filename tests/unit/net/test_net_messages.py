@@ -139,12 +139,18 @@ def test_round_trip_is_bit_exact(msg):
 
 
 @pytest.mark.parametrize("kind", M.KINDS)
-def test_examples_round_trip_with_owned_arrays(kind):
-    back = M.decode(kind, M.encode(example(kind)), LIM)
+def test_examples_round_trip_with_read_only_views(kind):
+    """A decoded array is a view of the payload's bytes, not a copy, and cannot be written:
+    a message stays what was received."""
+    payload = M.encode(example(kind))
+    back = M.decode(kind, payload, LIM)
     assert same(example(kind), back)
-    for v in vars(back).values():
-        if isinstance(v, np.ndarray):
-            assert v.flags.writeable and v.flags.owndata and v.dtype.isnative
+    arrays = [v for v in vars(back).values() if isinstance(v, np.ndarray)]
+    for v in arrays:
+        assert not v.flags.writeable and not v.flags.owndata and v.dtype.isnative
+        if v.size:
+            with pytest.raises(ValueError, match="read-only"):
+                v.flat[0] = v.flat[0]
 
 
 def test_dtypes_lists_and_defaults():
