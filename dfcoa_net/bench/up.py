@@ -17,6 +17,7 @@ side by side with their ratios to the baseline (docs/design.md section 13).
 from __future__ import annotations
 
 import json
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -48,7 +49,10 @@ def run_up_bench(scenario: Scenario, grid: OccupancyGrid, sim_s: float, mode: Mo
         # the mission is cut to sim_s on purpose: the time cap is the one expected failure
         capped = res.verdict is not None and set(res.verdict["codes"]) <= {"duration"}
         if (res.rc != 0 and not capped) or res.first_tick_at_s is None:
-            raise RuntimeError(f"up failed ({res.rc}); logs in {run_dir}")
+            # kept: the temporary directory goes when this block ends, the logs must not
+            kept = shutil.move(run_dir, tempfile.mkdtemp(prefix="dfcoa-bench-failed-"))
+            raise RuntimeError(f"up failed ({res.rc}); its run directory, logs included: "
+                               f"{kept}")
         metrics = json.loads((run_dir / "metrics.json").read_text())
         procs = [*res.procs.procs, *([res.procs.forker] if res.procs.forker else [])]
         rss = {p.name: p.stats.max_rss_kb / 1024 for p in procs}
