@@ -9,8 +9,8 @@ status go out. It watches only the world's liveliness tokens (to leave with the 
 Faults (docs/design.md section 6): every ``timeouts.checkpoint_every_ticks`` it writes its
 checkpoint. Started with ``--resume`` it waits for its first sensor frame and starts its filter
 at the checkpoint moved by the odometry since. In realtime, when its sensors stop for
-``timeouts.sensor_timeout_s`` it sends one stop command (lockstep has no wall-clock timeouts: a
-slow world is not a dead one).
+``timeouts.sensor_timeout_s`` (``fleet.wall_timeout_s``: longer in a run slower than real time)
+it sends one stop command (lockstep has no wall-clock timeouts: a slow world is not a dead one).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import numpy as np
 from dfcoa_net.agents import checkpoint as ckpt
 from dfcoa_net.agents.pairing import Pairing
 from dfcoa_net.config import Mode, NetworkConfig, Scenario
-from dfcoa_net.fleet import Setup, fleet_setup, make_agent
+from dfcoa_net.fleet import Setup, fleet_setup, make_agent, wall_timeout_s
 from dfcoa_net.localization import LikelihoodField
 from dfcoa_net.localization.motion import apply_odometry_increment
 from dfcoa_net.maps import OccupancyGrid
@@ -98,8 +98,9 @@ class _Answerer:
 
 def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
               mode: Mode = Mode.lockstep, checkpoint: Path | None = None,
-              resume: bool = False) -> int:
+              resume: bool = False, speed: float = 1.0) -> int:
     lockstep = mode == Mode.lockstep
+    starved_s = wall_timeout_s(scenario.timeouts.sensor_timeout_s, speed)
     setup = fleet_setup(scenario, grid)
     field = LikelihoodField(grid, scenario.mcl)
     with ProcessShell("agent", agent_id, net, messages.Limits.of(scenario)) as sh:
@@ -127,5 +128,5 @@ def run_agent(agent_id: int, scenario: Scenario, grid: OccupancyGrid, net: Netwo
         sh.ready()  # after the subscriptions: ready means ready
         while sh.running(0.05):
             if not lockstep:  # lockstep has no wall-clock timeouts: slow is not dead
-                ans.stop_if_starved(scenario.timeouts.sensor_timeout_s)
+                ans.stop_if_starved(starved_s)
     return mission_check.EXIT_MISMATCH if refused.is_set() else 0

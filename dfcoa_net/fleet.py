@@ -136,6 +136,15 @@ def warm_kernels() -> float:
     return time.monotonic() - t0
 
 
+def wall_timeout_s(timeout_s: float, speed: float) -> float:
+    """A staleness limit of the scenario (``TimeoutConfig``) as wall time in a realtime run at
+    ``speed``: never shorter than the limit itself, nor than the same span of simulated time,
+    ``timeout_s / speed``, when the ticks come ``dt / speed`` apart. Measured before: at 0.05x
+    (a tick every 2 s) the world counted every agent absent after tick 0 and each agent sent a
+    stop between any two ticks, so the fleet never moved."""
+    return timeout_s / min(speed, 1.0)
+
+
 class StopRule:
     """The mission ends ``settle_s`` after it reached the goal, or at the duration cap
     (``n_ticks``): the one rule the engine and the world shell both apply. ``reason`` says

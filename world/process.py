@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 from dfcoa_net.config import Mode, NetworkConfig, Scenario
-from dfcoa_net.fleet import StopRule, fleet_setup, make_world
+from dfcoa_net.fleet import StopRule, fleet_setup, make_world, wall_timeout_s
 from dfcoa_net.maps import OccupancyGrid
 from dfcoa_net.net import keys, messages, mission_check
 from dfcoa_net.net.scaffold import ProcessShell
@@ -42,7 +42,8 @@ def run_world(scenario: Scenario, grid: OccupancyGrid, net: NetworkConfig,
     world = make_world(setup)
     n = scenario.formation.n_agents
     # how long a token may go without traffic: lockstep's answer deadline, realtime's braking
-    traffic_s = net.lockstep_deadline_s if lockstep else scenario.timeouts.cmd_timeout_s
+    traffic_s = (net.lockstep_deadline_s if lockstep
+                 else wall_timeout_s(scenario.timeouts.cmd_timeout_s, speed))
     with ProcessShell("world", 0, net, messages.Limits.of(scenario)) as sh:
         box = Inbox(sh, lockstep, traffic_s)
         pubs = {"clock": sh.publisher(keys.clock(sh.fleet)),

@@ -125,6 +125,7 @@ def agent(ctx: typer.Context, connect: ConnectOpt,
           resume: Annotated[bool, typer.Option(
               help="Start from --checkpoint instead of the initial pose (after a restart).")
           ] = False,
+          speed: SpeedOpt = 1.0,
           secrets: SecretsOpt = None, identity: IdentityOpt = None, insecure: InsecureOpt = False,
           zenoh_config: ZenohConfigOpt = None) -> None:
     """One UGV: its own MCL, neighbour detection, formation law and VFH* safety layer."""
@@ -137,7 +138,8 @@ def agent(ctx: typer.Context, connect: ConnectOpt,
         raise fail(f"--id {id}: the fleet has {sc.formation.n_agents} agents")
     if resume and checkpoint is None:
         raise fail("--resume needs --checkpoint FILE")
-    _exit(run_agent(id, sc, grid, net, mode, checkpoint=checkpoint, resume=resume))
+    _exit(run_agent(id, sc, grid, net, mode, checkpoint=checkpoint, resume=resume,
+                    speed=speed))
 
 
 @app.command()

@@ -32,5 +32,5 @@ def role_args(name: str, req: RunRequest, endpoint: str, lease_s: float, supervi
         return ["world", *common, "--speed", str(req.speed)]
     ckpt = req.run_dir / "checkpoints"
     ckpt.mkdir(parents=True, exist_ok=True)
-    return ["agent", "--id", name.removeprefix("agent"), *common,
+    return ["agent", "--id", name.removeprefix("agent"), *common, "--speed", str(req.speed),
             "--checkpoint", str(ckpt / f"{name}.json"), *(["--resume"] if resume else [])]

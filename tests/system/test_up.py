@@ -250,6 +250,27 @@ def test_realtime_mode_keeps_pace_and_times_every_tick(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_slow_realtime_run_keeps_every_agent_in_the_loop(tmp_path):
+    """0.1x: a tick every second, twice the wall time of the 0.5 s timeouts. The agents count
+    as present every tick (the world waits for them), none sends a stop between two ticks, and
+    every tick is commanded (before, each agent sent a stop between any two ticks; at 0.05x the
+    world also counted all four absent after tick 0)."""
+    scen = tmp_path / "short.toml"
+    sc, _ = load_scenario(resolve_scenario("scenario1"))
+    scen.write_text(scenario_toml(sc.with_overrides(duration_s=0.8)))
+    up = run_cli("up", "--agents", "4", "--scenario", str(scen), "--mode", "realtime",
+                 "--speed", "0.1", "--out", str(tmp_path / "slow"), "--fleet", "slow",
+                 cwd=tmp_path, timeout_s=TIMEOUT_S)
+    m = json.loads((tmp_path / "slow" / "metrics.json").read_text())
+    assert m["ticks"] == 8 and m["verdict"]["codes"] == ["duration"], up.stdout[-3000:]
+    rec = load_recording(tmp_path / "slow" / "arrays.npz")
+    assert rec.alive.all()
+    assert np.abs(rec.twists[1:]).sum(axis=(1, 2)).min() > 0  # commanded on every tick
+    for i in range(1, 5):
+        assert "stop sent" not in (tmp_path / "slow" / "logs" / f"agent{i}.log").read_text()
+
+
+@pytest.mark.slow
 def test_lockstep_up_with_an_adapting_formation_equals_simulate(tmp_path):
     """The shape the leader announces (scale, column) reaches every agent process and the
     recorder exactly as in the one-process run: a door 1.3 m wide files the fleet through."""
