@@ -519,6 +519,9 @@ class NetworkConfig(Strict):
     # message lost with it); determinism matters more there than noticing a freeze in 1 s
     lockstep_lease_s: Annotated[float, Field(ge=0.2, le=60)] = 3.0
     keep_alive: Annotated[int, Field(ge=1, le=16)] = 4  # keep-alives per lease
+    # batches of 64 kB a link may queue (Zenoh allows 1-16, default 2): room for every scan of
+    # a large fleet's tick (docs/design.md section 1, "Scale-out")
+    tx_queue_batches: Annotated[int, Field(ge=1, le=16)] = 16
     close_timeout_s: PosFloat = 5.0  # zenoh can hang at close: never wait longer
     startup_timeout_s: PosFloat = 60.0  # the world waits this long for every token
     lockstep_deadline_s: PosFloat = 5.0  # lockstep: an answer later than this is a miss

@@ -51,6 +51,11 @@ def zenoh_config(net: NetworkConfig, mode: str = "client") -> zenoh.Config:
     # default backs off to 4 s)
     cfg.insert_json5("connect/retry", json.dumps(
         {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}))
+    # a link's queue holds 16 batches of 64 kB, not Zenoh's 2: the world puts every agent's
+    # scan at once, and in realtime they are best effort (dropped when the queue is full).
+    # Measured with 128 agents at 1 Hz on four hosts: 1757 of 25600 agent-ticks missed with 2
+    # (their scans dropped), none with 16; the batches are allocated only when used
+    cfg.insert_json5("transport/link/tx/queue/size/data", str(net.tx_queue_batches))
     if mode == "router":
         # a router must not try to reach peers it was not told about
         cfg.insert_json5("scouting/gossip/enabled", "false")
