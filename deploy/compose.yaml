@@ -117,7 +117,7 @@ services:
       - *scenarios
       - *fleet
       - ./secrets/identities/agent-1.json:/etc/dfcoa/secrets/identities/agent-1.json:ro
-    command: /opt/dfcoa-net/bin/dfcoa-net --log-level ${DFCOA_LOG_LEVEL} agent --id 1 --connect ${DFCOA_ENDPOINT} --scenario ${DFCOA_SCENARIO} --agents ${DFCOA_AGENTS} --fleet ${DFCOA_FLEET} --mode ${DFCOA_MODE} --lease-s ${DFCOA_LEASE_S} --secrets ${DFCOA_SECRETS} --identity agent-1 --checkpoint /run/dfcoa/agent-1/checkpoint.json --resume
+    command: /opt/dfcoa-net/bin/dfcoa-net --log-level ${DFCOA_LOG_LEVEL} agent --id 1 --connect ${DFCOA_ENDPOINT} --scenario ${DFCOA_SCENARIO} --agents ${DFCOA_AGENTS} --fleet ${DFCOA_FLEET} --mode ${DFCOA_MODE} --speed ${DFCOA_SPEED} --lease-s ${DFCOA_LEASE_S} --secrets ${DFCOA_SECRETS} --identity agent-1 --checkpoint /run/dfcoa/agent-1/checkpoint.json --resume
 
   agent-2:
     <<: *client
@@ -128,7 +128,7 @@ services:
       - *scenarios
       - *fleet
       - ./secrets/identities/agent-2.json:/etc/dfcoa/secrets/identities/agent-2.json:ro
-    command: /opt/dfcoa-net/bin/dfcoa-net --log-level ${DFCOA_LOG_LEVEL} agent --id 2 --connect ${DFCOA_ENDPOINT} --scenario ${DFCOA_SCENARIO} --agents ${DFCOA_AGENTS} --fleet ${DFCOA_FLEET} --mode ${DFCOA_MODE} --lease-s ${DFCOA_LEASE_S} --secrets ${DFCOA_SECRETS} --identity agent-2 --checkpoint /run/dfcoa/agent-2/checkpoint.json --resume
+    command: /opt/dfcoa-net/bin/dfcoa-net --log-level ${DFCOA_LOG_LEVEL} agent --id 2 --connect ${DFCOA_ENDPOINT} --scenario ${DFCOA_SCENARIO} --agents ${DFCOA_AGENTS} --fleet ${DFCOA_FLEET} --mode ${DFCOA_MODE} --speed ${DFCOA_SPEED} --lease-s ${DFCOA_LEASE_S} --secrets ${DFCOA_SECRETS} --identity agent-2 --checkpoint /run/dfcoa/agent-2/checkpoint.json --resume
 
   agent-3:
     <<: *client
@@ -139,7 +139,7 @@ services:
       - *scenarios
       - *fleet
       - ./secrets/identities/agent-3.json:/etc/dfcoa/secrets/identities/agent-3.json:ro
-    command: /opt/dfcoa-net/bin/dfcoa-net --log-level ${DFCOA_LOG_LEVEL} agent --id 3 --connect ${DFCOA_ENDPOINT} --scenario ${DFCOA_SCENARIO} --agents ${DFCOA_AGENTS} --fleet ${DFCOA_FLEET} --mode ${DFCOA_MODE} --lease-s ${DFCOA_LEASE_S} --secrets ${DFCOA_SECRETS} --identity agent-3 --checkpoint /run/dfcoa/agent-3/checkpoint.json --resume
+    command: /opt/dfcoa-net/bin/dfcoa-net --log-level ${DFCOA_LOG_LEVEL} agent --id 3 --connect ${DFCOA_ENDPOINT} --scenario ${DFCOA_SCENARIO} --agents ${DFCOA_AGENTS} --fleet ${DFCOA_FLEET} --mode ${DFCOA_MODE} --speed ${DFCOA_SPEED} --lease-s ${DFCOA_LEASE_S} --secrets ${DFCOA_SECRETS} --identity agent-3 --checkpoint /run/dfcoa/agent-3/checkpoint.json --resume
 
   agent-4:
     <<: *client
@@ -150,7 +150,7 @@ services:
       - *scenarios
       - *fleet
       - ./secrets/identities/agent-4.json:/etc/dfcoa/secrets/identities/agent-4.json:ro
-    command: /opt/dfcoa-net/bin/dfcoa-net --log-level ${DFCOA_LOG_LEVEL} agent --id 4 --connect ${DFCOA_ENDPOINT} --scenario ${DFCOA_SCENARIO} --agents ${DFCOA_AGENTS} --fleet ${DFCOA_FLEET} --mode ${DFCOA_MODE} --lease-s ${DFCOA_LEASE_S} --secrets ${DFCOA_SECRETS} --identity agent-4 --checkpoint /run/dfcoa/agent-4/checkpoint.json --resume
+    command: /opt/dfcoa-net/bin/dfcoa-net --log-level ${DFCOA_LOG_LEVEL} agent --id 4 --connect ${DFCOA_ENDPOINT} --scenario ${DFCOA_SCENARIO} --agents ${DFCOA_AGENTS} --fleet ${DFCOA_FLEET} --mode ${DFCOA_MODE} --speed ${DFCOA_SPEED} --lease-s ${DFCOA_LEASE_S} --secrets ${DFCOA_SECRETS} --identity agent-4 --checkpoint /run/dfcoa/agent-4/checkpoint.json --resume
 
 volumes:
   cache:

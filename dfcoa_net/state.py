@@ -136,7 +136,7 @@ class Command:
 
 def _check_status(m: AgentStatus) -> None:
     # MCL symmetrises its covariance; allow rounding, not a different matrix. On the 3 x 3
-    # as Python floats: 1.5 us against numpy's 8 us a message (the recorder and the supervisor
+    # as Python floats: 1.0 us against numpy's 8 us a message (the recorder and the supervisor
     # decode every agent's status every tick)
     c = m.cov.tolist()
     scale = max(1.0, *(abs(x) for row in c for x in row))
