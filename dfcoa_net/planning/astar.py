@@ -166,8 +166,8 @@ class GridPlanner:
     def _cells(self, nodes: np.ndarray) -> tuple[list[Cell], float]:
         """The path as (col, row) cells, and its length in cells (``path_length``'s figure)."""
         cols, rows, seg = kernels.path_cells(nodes, self.width)
-        return list(zip(cols.tolist(), rows.tolist(), strict=True)), float(seg.sum()) if len(
-            seg) else 0.0
+        # an empty path's sum is 0.0: no case of its own
+        return list(zip(cols.tolist(), rows.tolist(), strict=True)), float(seg.sum())
 
     def visible(self, a: Cell, b: Cell) -> bool:
         """Line of sight between two free cells (supercover, no corner cutting)."""

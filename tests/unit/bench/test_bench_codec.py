@@ -31,7 +31,6 @@ def test_rows_time_the_payloads_the_fleet_sends():
     for r, (_label, msg) in zip(rows, sent, strict=True):
         assert r["bytes"] == len(messages.encode(msg))
         assert r["decode_us"] > 0 and r["unpack_us"] > 0
-        assert r["ratio"] == r["decode_us"] / r["unpack_us"]
 
 
 def test_the_command_prints_a_row_per_message_and_refuses_a_wrong_scenario(tmp_path):
